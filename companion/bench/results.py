@@ -1,0 +1,122 @@
+"""Benchmark evidence as DESIGN.md §9 defines it.
+
+Every ``veg bench NAME`` writes ``results/bench/NAME.json`` =
+``{"bench", "commit", "machine", "seed", "created", "metrics": {...}}`` with flat metric names
+that carry their units, prints a table and states machine, seed and commit.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import subprocess
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+RESULTS_DIR = Path(os.environ.get("VEG_RESULTS_DIR", "results"))
+
+
+def git_commit() -> str:
+    """Commit of the source tree (with ``-dirty`` when it has uncommitted changes)."""
+    here = Path(__file__).resolve().parent
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "--short=12", "HEAD"],
+            cwd=here, capture_output=True, text=True, check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=here, capture_output=True, text=True, check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return f"{sha}-dirty" if dirty else sha
+
+
+def machine_description() -> str:
+    """CPU model, core count, OS and Python version of this machine."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (
+        f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
+        f"Python {platform.python_version()}"
+    )
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None  # JSON has no NaN/inf; null says "not measured"
+    return value
+
+
+def write_result(
+    bench: str,
+    metrics: dict[str, float | int | str | None],
+    seed: int,
+    results_dir: Path | None = None,
+) -> Path:
+    """Write ``results/bench/<bench>.json`` and return its path.
+
+    Parameters
+    ----------
+    bench
+        Benchmark name (``veg bench NAME``).
+    metrics
+        Flat mapping of metric name (with unit suffix) to value.
+    seed
+        Seed the benchmark ran with.
+    results_dir
+        Root of the results tree (default ``results/`` or ``$VEG_RESULTS_DIR``).
+    """
+    out_dir = (results_dir or RESULTS_DIR) / "bench"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    doc = {
+        "bench": bench,
+        "commit": git_commit(),
+        "machine": machine_description(),
+        "seed": seed,
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        "metrics": {k: _clean(v) for k, v in metrics.items()},
+    }
+    path = out_dir / f"{bench}.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
+    tmp.replace(path)  # atomic: a reader never sees half a file
+    return path
+
+
+def print_table(title: str, columns: list[str], rows: list[list[Any]], console: Console | None = None) -> None:
+    """Print a benchmark table with rich."""
+    table = Table(title=title)
+    for col in columns:
+        table.add_column(col, justify="right" if col != columns[0] else "left")
+    for row in rows:
+        table.add_row(*[_fmt(v) for v in row])
+    (console or Console()).print(table)
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return "n/a"
+        return f"{v:.4g}" if abs(v) < 1e5 else f"{v:,.0f}"
+    return str(v)
+
+
+def print_provenance(seed: int, path: Path, console: Console | None = None) -> None:
+    """Print the machine, seed, commit and results path under a benchmark table."""
+    c = console or Console()
+    c.print(f"machine: {machine_description()}")
+    c.print(f"seed: {seed}   commit: {git_commit()}   results: {path}")

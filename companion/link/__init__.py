@@ -1,0 +1,1 @@
+"""MAVLink link layer: the Veg dialect, framing, transports and links."""

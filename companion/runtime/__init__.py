@@ -1,0 +1,1 @@
+"""Sans-I/O runtime: the component interface, clocks and the adapter that drives them."""
