@@ -97,7 +97,9 @@ def write_result(
     return path
 
 
-def print_table(title: str, columns: list[str], rows: list[list[Any]], console: Console | None = None) -> None:
+def print_table(
+    title: str, columns: list[str], rows: list[list[Any]], console: Console | None = None
+) -> None:
     """Print a benchmark table with rich."""
     table = Table(title=title)
     for col in columns:
@@ -111,7 +113,7 @@ def _fmt(v: Any) -> str:
     if isinstance(v, float):
         if not math.isfinite(v):
             return "n/a"
-        return f"{v:.4g}" if abs(v) < 1e5 else f"{v:,.0f}"
+        return f"{v:.4g}" if abs(v) < 1e3 else f"{v:,.0f}"
     return str(v)
 
 

@@ -26,7 +26,7 @@ from companion.errors import VegError
 # MAVLink 2 only (DESIGN.md §4); pymavlink reads this at import time.
 os.environ.setdefault("MAVLINK20", "1")
 
-import pymavlink  # noqa: E402
+import pymavlink
 
 DIALECT_NAME = "veg"
 PACKAGE_DIR = Path(__file__).resolve().parent
@@ -40,6 +40,7 @@ STAMP_NAME = "STAMP"
 INCLUDED_XML = ("common.xml", "standard.xml", "minimal.xml")
 # Bump when the way we call mavgen changes, so the stamp changes with it.
 GENERATOR_REVISION = "1"
+REGENERATE = "run `veg dialect generate`"
 
 #: Veg's message id block (see the comment at the top of veg.xml).
 VEG_MESSAGE_IDS = range(53000, 53100)
@@ -99,7 +100,8 @@ def _run_mavgen(xml: Path, lang: str, output: Path) -> None:
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise VegError(
-            f"mavgen failed for {DIALECT_XML} ({lang}): {proc.stderr.strip() or proc.stdout.strip()}"
+            f"mavgen failed for {DIALECT_XML} ({lang}): "
+            f"{proc.stderr.strip() or proc.stdout.strip()}"
         )
 
 
@@ -166,12 +168,12 @@ def check() -> list[str]:
             pairs.append((C_OUT_DIR, tmp / "c"))
         for have_dir, want_dir in pairs:
             if not have_dir.is_dir():
-                problems.append(f"{have_dir}: missing (run `make generate`)")
+                problems.append(f"{have_dir}: missing ({REGENERATE})")
                 continue
             have, want = _tree_bytes(have_dir), _tree_bytes(want_dir)
             for name in sorted(set(have) | set(want)):
                 if have.get(name) != want.get(name):
-                    problems.append(f"{have_dir / name}: stale or hand-edited (run `make generate`)")
+                    problems.append(f"{have_dir / name}: stale or hand-edited ({REGENERATE})")
     return problems
 
 

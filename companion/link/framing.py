@@ -66,7 +66,9 @@ class Codec:
     module: ModuleType = field(default_factory=dialect.load)
 
     def __post_init__(self) -> None:
-        self.mav = self.module.MAVLink(None, srcSystem=self.system_id, srcComponent=self.component_id)
+        self.mav = self.module.MAVLink(
+            None, srcSystem=self.system_id, srcComponent=self.component_id
+        )
         self.mav.robust_parsing = True
 
     def pack(self, msg: Any) -> bytes:

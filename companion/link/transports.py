@@ -15,6 +15,7 @@ Connection strings are those of pymavlink and MAVProxy (``udpin:0.0.0.0:14550``,
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import os
 import re
@@ -28,7 +29,8 @@ from companion.errors import ConnectionStringError, EndpointInUseError, VegError
 
 ACCEPTED_FORMS = (
     "udpin:HOST:PORT, udpout:HOST:PORT, udp:HOST:PORT (= udpin), tcp:HOST:PORT, "
-    "tcpin:HOST:PORT, /dev/DEVICE[,BAUD] (any absolute device path), serial:DEVICE[:BAUD], inproc:NAME "
+    "tcpin:HOST:PORT, /dev/DEVICE[,BAUD] (any absolute device path), serial:DEVICE[:BAUD], "
+    "inproc:NAME "
     "(MAVSDK's scheme:// forms are accepted too)"
 )
 DEFAULT_BAUD = 115200  # pymavlink's default; the Veg FC link runs at 500000
@@ -109,7 +111,9 @@ def _baud(baud: str, text: str) -> int:
 
 
 def _bad(text: str) -> ConnectionStringError:
-    return ConnectionStringError(f"unknown connection string {text!r}; accepted forms: {ACCEPTED_FORMS}")
+    return ConnectionStringError(
+        f"unknown connection string {text!r}; accepted forms: {ACCEPTED_FORMS}"
+    )
 
 
 class Transport(ABC):
@@ -441,10 +445,8 @@ class SerialTransport(Transport):
 
     def _lost(self) -> None:
         if self.port is not None:
-            try:
+            with contextlib.suppress(OSError):
                 self.port.close()
-            except OSError:
-                pass
         self.port = None
 
     def read(self) -> bytes:

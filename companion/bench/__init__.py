@@ -1,0 +1,20 @@
+"""Benchmarks (``veg bench NAME``): each prints a table and writes results/bench/NAME.json."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from importlib import import_module
+
+#: Benchmark name -> (module, one-line description). Only benchmarks that exist are listed.
+BENCHES: dict[str, tuple[str, str]] = {
+    "link": (
+        "companion.bench.link_bench",
+        "link layer msgs/s and latency over codec, in-process, UDP, TCP and pty serial",
+    ),
+}
+
+
+def get(name: str) -> Callable[..., dict]:
+    """The ``run(quick, seed)`` function of benchmark ``name``."""
+    module, _ = BENCHES[name]
+    return import_module(module).run

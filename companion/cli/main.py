@@ -1,0 +1,159 @@
+"""The ``veg`` command line.
+
+Verb groups appear here only once they work; later issues add theirs (sim, companion,
+mission, fw, faces, log). Errors a user can cause are printed as one line and exit with
+code 2, with no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from companion import __version__
+from companion.errors import VegError
+
+EXIT_USAGE = 2
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from companion import demo
+
+    return demo.run(duration_s=args.duration, gcs=args.gcs)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from companion import bench
+
+    bench.get(args.name)(quick=args.quick, seed=args.seed)
+    return 0
+
+
+def _cmd_dialect_generate(args: argparse.Namespace) -> int:
+    from companion.link import dialect
+
+    if args.if_stale and dialect.is_fresh(dialect.PYTHON_OUT_DIR) and dialect.is_fresh(
+        dialect.C_OUT_DIR
+    ):
+        return 0
+    dialect.generate(c_output=True)
+    print(f"generated {dialect.PYTHON_MODULE} and {dialect.C_OUT_DIR}")
+    return 0
+
+
+def _cmd_dialect_check(args: argparse.Namespace) -> int:
+    from companion.link import dialect
+
+    problems = dialect.check()
+    for p in problems:
+        print(p, file=sys.stderr)
+    if not problems:
+        print("generated dialect code is up to date")
+    return 1 if problems else 0
+
+
+def _cmd_dialect_ids(args: argparse.Namespace) -> int:
+    from companion.link import dialect
+
+    mav = dialect.load()
+    used = dialect.used_message_ids_in_bundled_dialects()
+    ours = sorted(i for i in mav.mavlink_map if i in dialect.VEG_MESSAGE_IDS)
+    block = dialect.VEG_MESSAGE_IDS
+    clashes = [i for i in block if i in used]
+    print(f"Veg block {block.start}-{block.stop - 1}; messages: "
+          + ", ".join(f"{i} {mav.mavlink_map[i].msgname}" for i in ours))
+    print("clashes with bundled dialects: " + (", ".join(map(str, clashes)) or "none"))
+    return 1 if clashes else 0
+
+
+def _cmd_link_watch(args: argparse.Namespace) -> int:
+    import time
+
+    from companion.link.link import MavLink
+
+    link = MavLink(args.connection)
+    t_end = time.monotonic() + args.timeout
+    count = 0
+    try:
+        while time.monotonic() < t_end and (args.count <= 0 or count < args.count):
+            for msg in link.receive():
+                count += 1
+                print(f"{msg.get_srcSystem()}/{msg.get_srcComponent()} {msg}")
+            time.sleep(0.005)
+    finally:
+        s = link.stats()
+        print(
+            f"{s.name}: rx {s.rx_msgs} msgs, bad CRC {s.bad_crc}, unknown id {s.unknown_id}, "
+            f"dropped {s.dropped_bytes} B",
+            file=sys.stderr,
+        )
+        link.close()
+    return 0 if count or args.count <= 0 else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every working verb."""
+    from companion import bench
+
+    parser = argparse.ArgumentParser(
+        prog="veg",
+        description="Veg: GPS-free autonomy for a low-cost quadcopter (companion, firmware, SITL).",
+    )
+    parser.add_argument("--version", action="version", version=f"veg {__version__}")
+    sub = parser.add_subparsers(dest="verb", metavar="VERB")
+    sub.required = True
+
+    p = sub.add_parser("demo", help="run the main demo (foundation stage: link layer, no vehicle)")
+    p.add_argument("--duration", type=float, default=3.0, help="seconds to run (default 3)")
+    p.add_argument("--gcs", default="udpout:127.0.0.1:14550",
+                   help="ground-station endpoint (default udpout:127.0.0.1:14550)")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("bench", help="run a benchmark; writes results/bench/NAME.json")
+    p.add_argument("name", choices=sorted(bench.BENCHES),
+                   help="; ".join(f"{k}: {v[1]}" for k, v in sorted(bench.BENCHES.items())))
+    p.add_argument("--quick", action="store_true", help="small version for smoke tests (< 1 min)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser("dialect", help="the Veg MAVLink dialect (veg.xml)")
+    dsub = p.add_subparsers(dest="action", metavar="ACTION")
+    dsub.required = True
+    g = dsub.add_parser("generate", help="generate Python and C code with mavgen")
+    g.add_argument("--if-stale", action="store_true", help="only when inputs changed")
+    g.set_defaults(func=_cmd_dialect_generate)
+    dsub.add_parser("check", help="fail if generated code is stale or edited").set_defaults(
+        func=_cmd_dialect_check)
+    dsub.add_parser("ids", help="show Veg's message ids and check them against bundled dialects"
+                    ).set_defaults(func=_cmd_dialect_ids)
+
+    p = sub.add_parser("link", help="MAVLink link tools")
+    lsub = p.add_subparsers(dest="action", metavar="ACTION")
+    lsub.required = True
+    w = lsub.add_parser("watch", help="print the messages arriving on a connection")
+    w.add_argument(
+        "connection", help="e.g. udpin:0.0.0.0:14550, tcp:127.0.0.1:5760, /dev/ttyUSB0,500000"
+    )
+    w.add_argument("--count", type=int, default=0, help="stop after N messages (0: no limit)")
+    w.add_argument("--timeout", type=float, default=10.0, help="stop after S seconds (default 10)")
+    w.set_defaults(func=_cmd_link_watch)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``veg`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except VegError as err:
+        print(f"veg: error: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("veg: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,100 @@
+"""The ``veg`` command line as a user runs it (a real subprocess)."""
+
+from __future__ import annotations
+
+import json
+import re
+import socket
+import subprocess
+import sys
+
+import pytest
+
+VEG = [sys.executable, "-m", "companion.cli.main"]
+
+
+def veg(*args: str, timeout: float = 120, env=None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [*VEG, *args], capture_output=True, text=True, timeout=timeout, env=env, check=False
+    )
+
+
+def _listed_verbs() -> list[str]:
+    out = veg("--help").stdout
+    block = out.split("positional arguments:")[1].split("options:")[0]
+    return re.findall(r"^    (\w[\w-]*)\s", block, flags=re.M)
+
+
+def test_version():
+    r = veg("--version")
+    assert r.returncode == 0 and re.match(r"veg \d+\.\d+", r.stdout)
+
+
+def test_help_lists_exactly_the_working_verbs():
+    assert sorted(_listed_verbs()) == ["bench", "demo", "dialect", "link"]
+
+
+@pytest.mark.parametrize("verb", ["bench", "demo", "dialect", "link"])
+def test_every_listed_verb_has_working_help(verb):
+    r = veg(verb, "--help")
+    assert r.returncode == 0, r.stderr
+    assert "usage: veg " + verb in r.stdout
+
+
+def test_unknown_connection_string_is_one_line_exit_2():
+    r = veg("link", "watch", "bogus:thing", "--timeout", "1")
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1, r.stderr
+    assert "'bogus:thing'" in lines[0] and "udpin:HOST:PORT" in lines[0]
+    assert "Traceback" not in r.stderr
+
+
+def test_port_in_use_is_one_line_exit_2():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        r = veg("link", "watch", f"udpin:127.0.0.1:{port}", "--timeout", "1")
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"port {port} is already in use" in lines[0], r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_dialect_ids_reports_no_clash():
+    r = veg("dialect", "ids")
+    assert r.returncode == 0, r.stderr
+    assert "53000 VEG_DETECTION" in r.stdout and "clashes with bundled dialects: none" in r.stdout
+
+
+def test_bench_link_quick_writes_design_json(tmp_path):
+    import os
+
+    env = {**os.environ, "VEG_RESULTS_DIR": str(tmp_path)}
+    r = veg("bench", "link", "--quick", "--seed", "7", env=env)
+    assert r.returncode == 0, r.stderr
+    doc = json.loads((tmp_path / "bench" / "link.json").read_text())
+    assert set(doc) == {"bench", "commit", "machine", "seed", "created", "metrics"}
+    assert doc["bench"] == "link" and doc["seed"] == 7
+    for kind in ("inproc", "udp", "tcp", "serial_pty"):
+        assert doc["metrics"][f"{kind}_msgs_per_s"] > 100
+        assert doc["metrics"][f"{kind}_loss_frac"] == 0.0
+    assert "msgs/s" in r.stdout and "machine:" in r.stdout
+
+
+@pytest.mark.slow
+def test_demo_runs_and_reports_heartbeats(tmp_path):
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as gcs:
+        gcs.bind(("127.0.0.1", 0))
+        gcs.settimeout(5)
+        port = gcs.getsockname()[1]
+        proc = subprocess.Popen(
+            [*VEG, "demo", "--duration", "3", "--gcs", f"udpout:127.0.0.1:{port}"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )
+        data, _ = gcs.recvfrom(4096)  # a ground station on the GCS port hears the vehicle
+        out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert data[0] == 0xFD
+    assert "foundation stage" in out
+    assert "heartbeats from all three components arrived" in out
