@@ -128,7 +128,7 @@ def generate(c_output: bool = True) -> None:
     c_output
         Also write the C headers for the firmware into ``fc_firmware/generated/mavlink``.
     """
-    c_dir = C_OUT_DIR if c_output and C_OUT_DIR.parent.parent.is_dir() else None
+    c_dir = C_OUT_DIR if c_output and (REPO_ROOT / "fc_firmware").is_dir() else None
     _generate_into(PYTHON_OUT_DIR, c_dir)
 
 
@@ -161,7 +161,7 @@ def check() -> list[str]:
     problems: list[str] = []
     with tempfile.TemporaryDirectory(prefix="veg-dialect-check-") as tmp_name:
         tmp = Path(tmp_name)
-        want_c = C_OUT_DIR.parent.parent.is_dir()
+        want_c = (REPO_ROOT / "fc_firmware").is_dir()
         _generate_into(tmp / "py", tmp / "c" if want_c else None)
         pairs = [(PYTHON_OUT_DIR, tmp / "py")]
         if want_c:
