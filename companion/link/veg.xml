@@ -52,6 +52,17 @@
     </enum>
   </enums>
   <messages>
+    <!-- ESC_STATUS is a common.xml message upstream, but the common.xml bundled with pymavlink
+         2.4.50 lacks it (and ESC_INFO). It is restored here with the upstream id and fields,
+         so its CRC_EXTRA matches what QGroundControl and MAVSDK expect. -->
+    <message id="291" name="ESC_STATUS">
+      <description>ESC information for higher rate streaming (upstream common.xml definition).</description>
+      <field type="uint8_t" name="index">Index of the first ESC in this message.</field>
+      <field type="uint64_t" name="time_usec" units="us">Timestamp (time since system boot).</field>
+      <field type="int32_t[4]" name="rpm" units="rpm">Reported motor RPM from each ESC (negative for reverse rotation).</field>
+      <field type="float[4]" name="voltage" units="V">Voltage measured from each ESC.</field>
+      <field type="float[4]" name="current" units="A">Current measured from each ESC.</field>
+    </message>
     <message id="53000" name="VEG_DETECTION">
       <description>One object detection from the onboard camera, with its tracker id and estimated position.</description>
       <field type="uint64_t" name="time_usec" units="us">Frame timestamp (flight-controller time via TIMESYNC).</field>

@@ -1,0 +1,1 @@
+"""Firmware tooling: generated gains, builds, flashing, cycle counts."""

@@ -1,0 +1,186 @@
+/*
+ * Control: position loop (PD with velocity feed-forward and limits, integral for the
+ * hover-thrust and wind offsets) -> attitude setpoint + collective; attitude loop by the
+ * selected controller: LQR (default), PID, or feedback linearisation + PD.
+ */
+#include <string.h>
+
+#include "fc.h"
+
+#define FC_G FC_AF_GRAVITY_M_S2
+
+static const float LQR_VEG[3][3] = {FC_LQR_VEG_ROLL, FC_LQR_VEG_PITCH, FC_LQR_VEG_YAW};
+static const float LQR_PAPER[3][3] = {FC_LQR_PAPER_ROLL, FC_LQR_PAPER_PITCH, FC_LQR_PAPER_YAW};
+static const float INERTIA[3] = {FC_AF_IXX, FC_AF_IYY, FC_AF_IZZ};
+
+void fc_control_reset(fc_state_t *st) { memset(&st->ctl, 0, sizeof(st->ctl)); }
+
+/* Rotation matrix columns -> quaternion (Shepperd's method). */
+static fc_quat_t quat_from_axes(const float xb[3], const float yb[3], const float zb[3]) {
+  float m00 = xb[0], m11 = yb[1], m22 = zb[2];
+  float tr = m00 + m11 + m22;
+  fc_quat_t q;
+  if (tr > 0.0f) {
+    float s = sqrtf(tr + 1.0f) * 2.0f;
+    q.w = 0.25f * s;
+    q.x = (yb[2] - zb[1]) / s;
+    q.y = (zb[0] - xb[2]) / s;
+    q.z = (xb[1] - yb[0]) / s;
+  } else if (m00 > m11 && m00 > m22) {
+    float s = sqrtf(1.0f + m00 - m11 - m22) * 2.0f;
+    q.w = (yb[2] - zb[1]) / s;
+    q.x = 0.25f * s;
+    q.y = (yb[0] + xb[1]) / s;
+    q.z = (zb[0] + xb[2]) / s;
+  } else if (m11 > m22) {
+    float s = sqrtf(1.0f + m11 - m00 - m22) * 2.0f;
+    q.w = (zb[0] - xb[2]) / s;
+    q.x = (yb[0] + xb[1]) / s;
+    q.y = 0.25f * s;
+    q.z = (zb[1] + yb[2]) / s;
+  } else {
+    float s = sqrtf(1.0f + m22 - m00 - m11) * 2.0f;
+    q.w = (xb[1] - yb[0]) / s;
+    q.x = (zb[0] + xb[2]) / s;
+    q.y = (zb[1] + yb[2]) / s;
+    q.z = 0.25f * s;
+  }
+  return fc_quat_normalize(q);
+}
+
+static void cross(const float a[3], const float b[3], float out[3]) {
+  out[0] = a[1] * b[2] - a[2] * b[1];
+  out[1] = a[2] * b[0] - a[0] * b[2];
+  out[2] = a[0] * b[1] - a[1] * b[0];
+}
+
+static void normalize3(float v[3]) {
+  float n = sqrtf(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+  if (n > 1e-6f) {
+    v[0] /= n;
+    v[1] /= n;
+    v[2] /= n;
+  }
+}
+
+/* Thrust vector F (NED, N) and yaw -> attitude with body z = -F/|F| (thrust acts along -z). */
+static fc_quat_t attitude_from_thrust(const float f[3], float yaw) {
+  float zb[3] = {-f[0], -f[1], -f[2]};
+  normalize3(zb);
+  float xc[3] = {cosf(yaw), sinf(yaw), 0.0f};
+  float yb[3], xb[3];
+  cross(zb, xc, yb);
+  normalize3(yb);
+  cross(yb, zb, xb);
+  return quat_from_axes(xb, yb, zb);
+}
+
+/* Saturate the horizontal part of v to norm lim. */
+static void limit_xy(float *x, float *y, float lim) {
+  float n = sqrtf(*x * *x + *y * *y);
+  if (n > lim && n > 0.0f) {
+    *x *= lim / n;
+    *y *= lim / n;
+  }
+}
+
+void fc_position_control(fc_state_t *st, float dt) {
+  const fc_estimator_t *e = &st->est;
+  const fc_target_t *t = &st->target;
+  float kp = FC_PARAM(st, POS_KP), kd = FC_PARAM(st, POS_KD), ki = FC_PARAM(st, POS_KI);
+  float zkp = FC_PARAM(st, Z_KP), zkd = FC_PARAM(st, Z_KD), zki = FC_PARAM(st, Z_KI);
+  float mass = FC_PARAM(st, MASS_KG);
+  float v_des[3], acc[3];
+  /* Cascaded form of the PD law: v_des = v_ff + (Kp/Kd) e_p, limited, then a = Kd (v_des - v);
+   * unlimited it equals a = Kp e_p + Kd (v_ff - v). */
+  for (int i = 0; i < 3; i++) {
+    float vff = t->use_vel ? t->vel[i] : 0.0f;
+    uint8_t use_pos = i < 2 ? t->use_pos_xy : t->use_pos_z;
+    float ep = use_pos ? t->pos[i] - e->pos[i] : 0.0f;
+    float ratio = i < 2 ? (kd > 0 ? kp / kd : 0) : (zkd > 0 ? zkp / zkd : 0);
+    v_des[i] = vff + ratio * ep;
+    if (use_pos && i < 2 && ki > 0.0f) {
+      st->ctl.xy_int[i] = fc_clampf(st->ctl.xy_int[i] + ki * ep * dt, -2.0f, 2.0f);
+    }
+    if (use_pos && i == 2 && zki > 0.0f) {
+      st->ctl.z_int = fc_clampf(st->ctl.z_int + zki * ep * dt, -0.3f * FC_G, 0.3f * FC_G);
+    }
+  }
+  limit_xy(&v_des[0], &v_des[1], FC_PARAM(st, POS_VEL_MAX));
+  v_des[2] = fc_clampf(v_des[2], -FC_PARAM(st, Z_VEL_MAX), FC_PARAM(st, Z_VEL_MAX));
+  for (int i = 0; i < 3; i++) {
+    float k = i < 2 ? kd : zkd;
+    acc[i] = k * (v_des[i] - e->vel[i]) + (t->use_acc ? t->acc[i] : 0.0f);
+  }
+  acc[0] += st->ctl.xy_int[0];
+  acc[1] += st->ctl.xy_int[1];
+  acc[2] += st->ctl.z_int;
+  float a_xy_max = FC_G * tanf(FC_PARAM(st, TILT_MAX_DEG) * FC_DEG2RAD);
+  limit_xy(&acc[0], &acc[1], a_xy_max);
+  /* never ask for less than 20 % of hover thrust, nor more than 90 % of g upwards */
+  acc[2] = fc_clampf(acc[2], -0.9f * FC_G, 0.8f * FC_G);
+  float f[3] = {mass * acc[0], mass * acc[1], mass * (acc[2] - FC_G)};
+  float yaw_now, r_, p_;
+  fc_quat_to_euler(e->q, &r_, &p_, &yaw_now);
+  float yaw = st->yaw_free ? yaw_now : (t->use_yaw ? t->yaw : st->hold_yaw);
+  st->q_sp = attitude_from_thrust(f, yaw);
+  st->yaw_rate_sp = (t->use_yaw_rate && !st->yaw_free) ? t->yaw_rate : 0.0f;
+  /* collective: the part of F along the current thrust axis (PX4's projection) */
+  float zb_now[3], down[3] = {0, 0, 1};
+  fc_quat_rotate(e->q, down, zb_now);
+  float thrust = -(f[0] * zb_now[0] + f[1] * zb_now[1] + f[2] * zb_now[2]);
+  st->thrust_sp_n = fc_clampf(thrust, 0.0f, 4.0f * FC_AF_T_MAX_N);
+}
+
+float fc_lqr_axis(const float k[3], float err, float rate_err, float tau_est) {
+  /* u = -K x with x = [theta - theta_sp, omega - omega_sp, tau]: err = theta_sp - theta */
+  return k[0] * err - k[1] * rate_err - k[2] * tau_est;
+}
+
+void fc_attitude_control(fc_state_t *st, float dt) {
+  fc_control_t *c = &st->ctl;
+  const float *w = st->est.rate_rad_s;
+  /* error rotation in body axes: q_e = q^-1 (x) q_sp, angle vector ~ 2 sign(w) vec(q_e) */
+  fc_quat_t qe = fc_quat_mul(fc_quat_conj(st->est.q), st->q_sp);
+  float sgn = qe.w < 0.0f ? -2.0f : 2.0f;
+  float err[3] = {sgn * qe.x, sgn * qe.y, sgn * qe.z};
+  float rate_sp[3] = {0.0f, 0.0f, st->yaw_rate_sp};
+  uint8_t ctrl = (uint8_t)FC_PARAM(st, ATT_CTRL);
+  const float(*lqr)[3] = FC_PARAM(st, LQR_PRESET) > 0.5f ? LQR_PAPER : LQR_VEG;
+  float tau[3];
+  for (int i = 0; i < 3; i++) {
+    float rate_err = w[i] - rate_sp[i];
+    uint8_t yaw = i == 2;
+    if (ctrl == 1) { /* PID on angle, derivative on measured rate (no setpoint kick) */
+      float kp = yaw ? FC_PARAM(st, PID_Y_P) : FC_PARAM(st, PID_RP_P);
+      float ki = yaw ? FC_PARAM(st, PID_Y_I) : FC_PARAM(st, PID_RP_I);
+      float kd = yaw ? FC_PARAM(st, PID_Y_D) : FC_PARAM(st, PID_RP_D);
+      float imax = FC_PARAM(st, PID_I_MAX);
+      c->pid_int[i] = fc_clampf(c->pid_int[i] + ki * err[i] * dt, -imax, imax);
+      tau[i] = kp * err[i] + c->pid_int[i] - kd * rate_err;
+    } else if (ctrl == 2) { /* FBL: tau = J v + w x (J w), v = Kp e - Kd (w - w_sp) */
+      float kp = yaw ? FC_PARAM(st, FBL_Y_KP) : FC_PARAM(st, FBL_RP_KP);
+      float kd = yaw ? FC_PARAM(st, FBL_Y_KD) : FC_PARAM(st, FBL_RP_KD);
+      tau[i] = INERTIA[i] * (kp * err[i] - kd * rate_err);
+    } else {
+      tau[i] = fc_lqr_axis(lqr[i], err[i], rate_err, c->tau_est[i]);
+    }
+    c->prev_err[i] = err[i];
+  }
+  if (ctrl == 2) { /* gyroscopic term of Euler's equation, J w' + w x (J w) = tau */
+    tau[0] += (INERTIA[2] - INERTIA[1]) * w[1] * w[2];
+    tau[1] += (INERTIA[0] - INERTIA[2]) * w[2] * w[0];
+    tau[2] += (INERTIA[1] - INERTIA[0]) * w[0] * w[1];
+  }
+  if (st->yaw_free) tau[2] = 0.0f;
+  memcpy(st->torque_cmd, tau, sizeof(tau));
+}
+
+/* Called after mixing: the observer runs the delivered torque through the motor lag
+ * (first-order, exact discretisation a = exp(-dt / T_m), precomputed as 1 - dt/T_m + ...). */
+void fc_control_observe(fc_state_t *st, float dt) {
+  float a = expf(-dt / FC_AF_MOTOR_TAU_S);
+  for (int i = 0; i < 3; i++) {
+    st->ctl.tau_est[i] = a * st->ctl.tau_est[i] + (1.0f - a) * st->torque_out[i];
+  }
+}

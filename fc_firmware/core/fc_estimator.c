@@ -1,0 +1,194 @@
+/*
+ * State estimation: attitude (Mahony complementary filter), position/velocity (IMU-driven
+ * prediction corrected by vision with latency compensation), altitude (baro + vision).
+ */
+#include <string.h>
+
+#include "fc.h"
+
+#define FC_G FC_AF_GRAVITY_M_S2
+#define ACCEL_GATE 0.25f          /* accel correction only when |a| within 25 % of g */
+#define ATT_SETTLE_STEPS (FC_LOOP_HZ / 2)
+#define ALIGN_BOOST_STEPS (2 * FC_LOOP_HZ) /* faster Mahony gain for the first 2 s */
+#define BARO_M_PER_PA 0.0843f     /* dh/dp near sea level: 1 / (rho g), rho = 1.21 kg/m^3 */
+#define BARO_BIAS_K 0.002f        /* per step: baro follows vision slowly */
+#define HIST_DT_US (1000000u / FC_LOOP_HZ * FC_POS_HIST_STEPS)
+
+float fc_estimator_baro_alt_m(float pa) { return (101325.0f - pa) * BARO_M_PER_PA; }
+
+void fc_estimator_reset(fc_state_t *st) {
+  fc_estimator_t *e = &st->est;
+  memset(e, 0, sizeof(*e));
+  e->q.w = 1.0f;
+}
+
+static void align_from_accel(fc_estimator_t *e, const float a[3]) {
+  /* At rest the accelerometer reads R^T (0, 0, -g): roll = atan2(-ay, -az),
+   * pitch = atan2(ax, sqrt(ay^2 + az^2)). */
+  float roll = atan2f(-a[1], -a[2]);
+  float pitch = atan2f(a[0], sqrtf(a[1] * a[1] + a[2] * a[2]));
+  e->q = fc_quat_from_euler(roll, pitch, 0.0f);
+}
+
+/* Mahony, Hamel & Pflimlin (2008), "Nonlinear complementary filters on the special
+ * orthogonal group", explicit complementary filter with bias estimation (eq. 32):
+ * omega = gyro - b + Kp * (m x v),  b' = -Ki * (m x v), with v = R^T e3 the estimated and
+ * m = -a/|a| the measured "down" direction in body axes. */
+static void attitude_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
+  fc_estimator_t *e = &st->est;
+  const float *a = in->accel_m_s2;
+  float an = sqrtf(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+  float corr[3] = {0, 0, 0};
+  uint8_t accel_ok = fc_finitef(an) && fc_absf(an - FC_G) < ACCEL_GATE * FC_G;
+  if (e->att_settle == 0) {
+    if (!accel_ok) return;
+    align_from_accel(e, a);
+  }
+  if (accel_ok) {
+    fc_quat_t q = e->q;
+    float vx = 2.0f * (q.x * q.z - q.w * q.y);
+    float vy = 2.0f * (q.w * q.x + q.y * q.z);
+    float vz = q.w * q.w - q.x * q.x - q.y * q.y + q.z * q.z;
+    float inv = -1.0f / an;
+    float mx = a[0] * inv, my = a[1] * inv, mz = a[2] * inv;
+    corr[0] = my * vz - mz * vy;
+    corr[1] = mz * vx - mx * vz;
+    corr[2] = mx * vy - my * vx;
+  }
+  float kp = FC_PARAM(st, AHRS_KP) * (e->att_settle < ALIGN_BOOST_STEPS ? 5.0f : 1.0f);
+  float ki = FC_PARAM(st, AHRS_KI);
+  float w[3];
+  for (int i = 0; i < 3; i++) {
+    e->gyro_bias[i] = fc_clampf(e->gyro_bias[i] - ki * corr[i] * dt, -0.2f, 0.2f);
+    e->rate_rad_s[i] = in->gyro_rad_s[i] - e->gyro_bias[i];
+    w[i] = e->rate_rad_s[i] + kp * corr[i];
+  }
+  /* q' = 1/2 q (x) (0, w) */
+  fc_quat_t dq = {0.0f, w[0], w[1], w[2]};
+  fc_quat_t qd = fc_quat_mul(e->q, dq);
+  e->q.w += 0.5f * qd.w * dt;
+  e->q.x += 0.5f * qd.x * dt;
+  e->q.y += 0.5f * qd.y * dt;
+  e->q.z += 0.5f * qd.z * dt;
+  e->q = fc_quat_normalize(e->q);
+  if (e->att_settle < 0xFFFF) e->att_settle++;
+  e->att_ok = e->att_settle > ATT_SETTLE_STEPS;
+}
+
+static void translation_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
+  fc_estimator_t *e = &st->est;
+  float f_ned[3];
+  fc_quat_rotate(e->q, in->accel_m_s2, f_ned);
+  /* a = R f + g (NED: gravity is +z) */
+  f_ned[2] += FC_G;
+  for (int i = 0; i < 3; i++) {
+    float acc = f_ned[i] - e->acc_bias[i];
+    e->acc_ned[i] = acc;
+    e->pos[i] += e->vel[i] * dt + 0.5f * acc * dt * dt;
+    e->vel[i] += acc * dt;
+  }
+  if (++e->hist_div >= FC_POS_HIST_STEPS) {
+    e->hist_div = 0;
+    e->hist_head = (uint8_t)((e->hist_head + 1) % FC_POS_HIST);
+    memcpy(e->pos_hist[e->hist_head], e->pos, sizeof(e->pos));
+    e->hist_t_us = st->now_us;
+    if (e->hist_count < FC_POS_HIST) e->hist_count++;
+  }
+}
+
+static void baro_step(fc_state_t *st, const fc_inputs_t *in) {
+  fc_estimator_t *e = &st->est;
+  if (!in->baro_ok || !fc_finitef(in->baro_pa) || in->baro_pa < 30000.0f) return;
+  float alt = fc_estimator_baro_alt_m(in->baro_pa);
+  if (!e->baro_init) {
+    e->baro_alt0_m = alt;
+    e->baro_bias_m = 0.0f;
+    e->baro_init = 1;
+  }
+  float z_baro = -(alt - e->baro_alt0_m) - e->baro_bias_m;
+  uint8_t vision_ok = e->vision_seen && (st->now_us - e->vision_t_us) <
+                                            (uint64_t)(FC_PARAM(st, VIS_TIMEOUT_S) * 1e6f);
+  if (vision_ok) {
+    /* vision owns z; the baro's offset follows it so a later vision loss does not jump */
+    e->baro_bias_m += BARO_BIAS_K * (z_baro - e->pos[2]);
+    e->baro_sync = 1;
+  } else {
+    /* alpha-beta update every step; beta = alpha^2 / (2 - alpha) (Kalata 1984) */
+    float k = FC_PARAM(st, EST_BARO_K);
+    float innov = z_baro - e->pos[2];
+    e->pos[2] += k * innov;
+    e->vel[2] += (k * k / (2.0f - k)) * (float)FC_LOOP_HZ * innov;
+  }
+}
+
+void fc_estimator_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
+  if (in->imu_ok) {
+    attitude_step(st, in, dt);
+    if (st->est.att_ok) translation_step(st, in, dt);
+  }
+  baro_step(st, in);
+}
+
+/* Latency compensation: the measurement is compared with the estimate we had at its
+ * timestamp (kept in pos_hist every 20 ms), and the correction is applied now to the
+ * current state and to the stored history (so later, older measurements are not corrected
+ * twice). Per-update gains form an alpha-beta-gamma filter (Kalata 1984) on each axis. */
+void fc_estimator_vision(fc_state_t *st, uint64_t stamp_us, const float pos[3], float yaw,
+                         uint8_t reset_counter) {
+  fc_estimator_t *e = &st->est;
+  float dt_s = e->vision_seen ? (float)(st->now_us - e->vision_t_us) * 1e-6f : 0.0f;
+  uint8_t first = !e->vision_seen;
+  uint8_t reset = e->vision_seen && reset_counter != e->vision_reset_counter;
+  if (first || reset) {
+    float d[3];
+    for (int i = 0; i < 3; i++) {
+      d[i] = pos[i] - e->pos[i];
+      e->pos[i] = pos[i];
+    }
+    for (int k = 0; k < FC_POS_HIST; k++)
+      for (int i = 0; i < 3; i++) e->pos_hist[k][i] += d[i];
+    /* keep what the vehicle is asked to do fixed in the world: move the setpoints along */
+    if (reset) {
+      for (int i = 0; i < 3; i++) {
+        st->target.pos[i] += d[i];
+        st->hold_pos[i] += d[i];
+      }
+      st->takeoff_alt_m += d[2];
+      fc_statustext(st, 4 /* WARNING */, FC_TEXT_VISION_RESET);
+    }
+    if (first) memset(e->vel, 0, sizeof(e->vel));
+  } else {
+    uint64_t lag_us = (uint64_t)(FC_PARAM(st, EST_VIS_LAG_MS) * 1000.0f);
+    uint64_t t_meas = stamp_us > lag_us ? stamp_us - lag_us : 0;
+    const float *ref = e->pos;
+    if (e->hist_count > 0 && t_meas + HIST_DT_US / 2 < e->hist_t_us) {
+      uint64_t back = (e->hist_t_us - t_meas + HIST_DT_US / 2) / HIST_DT_US;
+      if (back >= e->hist_count) back = e->hist_count - 1;
+      ref = e->pos_hist[(e->hist_head + FC_POS_HIST - (uint8_t)back) % FC_POS_HIST];
+    }
+    float kp = FC_PARAM(st, EST_VIS_KP), kv = FC_PARAM(st, EST_VIS_KV);
+    float kb = FC_PARAM(st, EST_VIS_KB);
+    float innov[3];
+    for (int i = 0; i < 3; i++) innov[i] = pos[i] - ref[i];
+    for (int i = 0; i < 3; i++) {
+      float dp = kp * innov[i];
+      e->pos[i] += dp;
+      e->vel[i] += kv * innov[i];
+      e->acc_bias[i] = fc_clampf(e->acc_bias[i] - kb * innov[i], -1.0f, 1.0f);
+      for (int k = 0; k < FC_POS_HIST; k++) e->pos_hist[k][i] += dp;
+    }
+  }
+  /* Yaw from vision: rotate the estimate about world z toward the measured heading. */
+  if (fc_finitef(yaw)) {
+    float roll, pitch, yaw_est;
+    fc_quat_to_euler(e->q, &roll, &pitch, &yaw_est);
+    float err = fc_wrap_pi(yaw - yaw_est);
+    float frac = (first || reset) ? 1.0f : fc_clampf(FC_PARAM(st, AHRS_YAW_K) * dt_s, 0.0f, 1.0f);
+    float half = 0.5f * frac * err;
+    fc_quat_t qz = {cosf(half), 0.0f, 0.0f, sinf(half)};
+    e->q = fc_quat_normalize(fc_quat_mul(qz, e->q));
+  }
+  e->vision_reset_counter = reset_counter;
+  e->vision_seen = 1;
+  e->vision_t_us = st->now_us;
+}

@@ -1,0 +1,627 @@
+/*
+ * MAVLink 2 for the flight controller: parse received bytes (generated C library, fed one
+ * byte at a time with explicit buffers: no hidden channel globals), handle the messages the
+ * FC accepts, stream telemetry at the rates in the parameter table.
+ *
+ * Mode encoding: PX4's custom_mode (main mode << 16 | sub mode << 24) with autopilot
+ * MAV_AUTOPILOT_PX4, so QGroundControl shows the modes and MAVSDK's Action plugin can set
+ * them (README, "Flight modes").
+ */
+#include <string.h>
+
+#include "fc.h"
+
+#define SEV_CRITICAL 2
+#define SEV_WARNING 4
+#define SEV_INFO 6
+#define FORCE_MAGIC 21196.0f /* MAVLink's "force arm/disarm" value of param2 */
+#define TEXT_MAX 50
+
+/* ---- what the parser accepts: only the messages the FC handles ---- */
+#define RX_ENTRY(NAME, flags, ts, tc) \
+  {MAVLINK_MSG_ID_##NAME, MAVLINK_MSG_ID_##NAME##_CRC, MAVLINK_MSG_ID_##NAME##_MIN_LEN, \
+   MAVLINK_MSG_ID_##NAME##_LEN, flags, ts, tc}
+static const mavlink_msg_entry_t RX_ENTRIES[] = {
+    RX_ENTRY(HEARTBEAT, 0, 0, 0),
+    RX_ENTRY(SET_MODE, 1, 4, 0),
+    RX_ENTRY(PARAM_REQUEST_READ, 3, 2, 3),
+    RX_ENTRY(PARAM_REQUEST_LIST, 3, 0, 1),
+    RX_ENTRY(PARAM_SET, 3, 4, 5),
+    RX_ENTRY(MANUAL_CONTROL, 1, 10, 0),
+    RX_ENTRY(COMMAND_INT, 3, 30, 31),
+    RX_ENTRY(COMMAND_LONG, 3, 30, 31),
+    RX_ENTRY(SET_POSITION_TARGET_LOCAL_NED, 3, 50, 51),
+    RX_ENTRY(VISION_POSITION_ESTIMATE, 0, 0, 0),
+    RX_ENTRY(TIMESYNC, 0, 0, 0),
+};
+
+const mavlink_msg_entry_t *mavlink_get_msg_entry(uint32_t msgid) {
+  for (uint8_t i = 0; i < sizeof(RX_ENTRIES) / sizeof(RX_ENTRIES[0]); i++) {
+    if (RX_ENTRIES[i].msgid == msgid) return &RX_ENTRIES[i];
+  }
+  return 0;
+}
+
+/* ---- STATUSTEXT strings in flash ---- */
+#define FC_TEXT_STR(id, text) static const char fc_text_##id[] FC_ROM = text;
+FC_TEXT_TABLE(FC_TEXT_STR)
+#undef FC_TEXT_STR
+static const char *const fc_texts[FC_TEXT_COUNT] FC_ROM = {
+    0,
+#define FC_TEXT_PTR(id, text) fc_text_##id,
+    FC_TEXT_TABLE(FC_TEXT_PTR)
+#undef FC_TEXT_PTR
+};
+
+/* ---- transmit: finalize into a stack message, copy the frame into the TX ring ---- */
+static uint16_t ring_free(const fc_tx_ring_t *r) {
+  uint16_t used = (uint16_t)((r->head + FC_TX_RING_SIZE - r->tail) % FC_TX_RING_SIZE);
+  return (uint16_t)(FC_TX_RING_SIZE - 1u - used);
+}
+
+static void ring_put(fc_tx_ring_t *r, uint8_t b) {
+  r->buf[r->head] = b;
+  r->head = (fc_ring_idx_t)((r->head + 1u) % FC_TX_RING_SIZE);
+}
+
+uint16_t fc_tx_pending(const fc_state_t *st) {
+  return (uint16_t)(FC_TX_RING_SIZE - 1u - ring_free(&st->tx));
+}
+
+int fc_tx_pop(fc_state_t *st, uint8_t *byte) {
+  fc_tx_ring_t *r = &st->tx;
+  if (r->head == r->tail) return 0;
+  *byte = r->buf[r->tail];
+  r->tail = (fc_ring_idx_t)((r->tail + 1u) % FC_TX_RING_SIZE);
+  return 1;
+}
+
+static uint8_t sysid(const fc_state_t *st) { return (uint8_t)FC_PARAM(st, SYSID_THISMAV); }
+
+/* A status block with our sequence number, for the generated *_pack_status functions. */
+static mavlink_status_t tx_status(const fc_state_t *st) {
+  mavlink_status_t s;
+  memset(&s, 0, sizeof(s));
+  s.current_tx_seq = st->tx_seq;
+  return s;
+}
+
+static void emit(fc_state_t *st, mavlink_status_t *s, mavlink_message_t *m) {
+  uint16_t frame = (uint16_t)(MAVLINK_CORE_HEADER_LEN + 1u + m->len + MAVLINK_NUM_CHECKSUM_BYTES);
+  st->tx_seq = s->current_tx_seq;
+  if (ring_free(&st->tx) < frame) {
+    st->counters.tx_overflow++;
+    return;
+  }
+  fc_tx_ring_t *r = &st->tx;
+  ring_put(r, MAVLINK_STX);
+  ring_put(r, m->len);
+  ring_put(r, m->incompat_flags);
+  ring_put(r, m->compat_flags);
+  ring_put(r, m->seq);
+  ring_put(r, m->sysid);
+  ring_put(r, m->compid);
+  ring_put(r, (uint8_t)(m->msgid & 0xFF));
+  ring_put(r, (uint8_t)((m->msgid >> 8) & 0xFF));
+  ring_put(r, (uint8_t)((m->msgid >> 16) & 0xFF));
+  const uint8_t *p = (const uint8_t *)_MAV_PAYLOAD(m);
+  for (uint8_t i = 0; i < m->len; i++) ring_put(r, p[i]);
+  ring_put(r, (uint8_t)(m->checksum & 0xFF));
+  ring_put(r, (uint8_t)(m->checksum >> 8));
+}
+
+#define SEND(st, name, ...)                                                              \
+  do {                                                                                   \
+    mavlink_message_t m_;                                                                \
+    mavlink_status_t s_ = tx_status(st);                                                 \
+    mavlink_msg_##name##_pack_status(sysid(st), FC_COMP_ID, &s_, &m_, __VA_ARGS__);      \
+    emit(st, &s_, &m_);                                                                  \
+  } while (0)
+
+void fc_statustext(fc_state_t *st, uint8_t severity, uint8_t text_id) {
+  if (text_id == FC_TEXT_NONE || text_id >= FC_TEXT_COUNT) return;
+  char text[TEXT_MAX];
+#ifdef FC_ROM_PTR
+  const char *src = (const char *)FC_ROM_PTR(&fc_texts[text_id]);
+#else
+  const char *src = fc_texts[text_id];
+#endif
+  uint8_t i = 0;
+  for (; i < TEXT_MAX; i++) {
+    text[i] = (char)FC_ROM_BYTE(&src[i]);
+    if (text[i] == '\0') break;
+  }
+  for (; i < TEXT_MAX; i++) text[i] = '\0';
+  SEND(st, statustext, severity, text, 0, 0);
+}
+
+/* ---- modes on the wire (PX4 encoding) ---- */
+enum { PX4_MANUAL = 1, PX4_ALTCTL = 2, PX4_POSCTL = 3, PX4_AUTO = 4, PX4_OFFBOARD = 6,
+       PX4_STABILIZED = 7 };
+enum { PX4_AUTO_READY = 1, PX4_AUTO_TAKEOFF = 2, PX4_AUTO_LOITER = 3, PX4_AUTO_MISSION = 4,
+       PX4_AUTO_RTL = 5, PX4_AUTO_LAND = 6 };
+
+static uint32_t custom_mode(const fc_state_t *st) {
+  static const uint8_t MAIN[FC_MODE_COUNT] = {PX4_STABILIZED, PX4_ALTCTL, PX4_POSCTL,
+                                              PX4_OFFBOARD,   PX4_AUTO,   PX4_AUTO,
+                                              PX4_AUTO,       PX4_AUTO,   PX4_AUTO,
+                                              PX4_AUTO};
+  static const uint8_t SUB[FC_MODE_COUNT] = {0, 0, 0, 0, PX4_AUTO_MISSION, PX4_AUTO_LOITER,
+                                             PX4_AUTO_TAKEOFF, PX4_AUTO_LAND, PX4_AUTO_RTL,
+                                             PX4_AUTO_LAND};
+  return ((uint32_t)MAIN[st->mode] << 16) | ((uint32_t)SUB[st->mode] << 24);
+}
+
+/* -1 when the PX4 mode has no Veg equivalent */
+static int mode_from_px4(uint8_t main_mode, uint8_t sub_mode) {
+  switch (main_mode) {
+    case PX4_MANUAL:
+    case PX4_STABILIZED: return FC_MODE_STABILIZED;
+    case PX4_ALTCTL: return FC_MODE_ALTCTL;
+    case PX4_POSCTL: return FC_MODE_POSCTL;
+    case PX4_OFFBOARD: return FC_MODE_OFFBOARD;
+    case PX4_AUTO:
+      switch (sub_mode) {
+        case 0:
+        case PX4_AUTO_READY:
+        case PX4_AUTO_LOITER: return FC_MODE_HOLD;
+        case PX4_AUTO_TAKEOFF: return FC_MODE_TAKEOFF;
+        case PX4_AUTO_MISSION: return FC_MODE_MISSION;
+        case PX4_AUTO_RTL: return FC_MODE_RTL;
+        case PX4_AUTO_LAND: return FC_MODE_LAND;
+        default: return -1;
+      }
+    default: return -1;
+  }
+}
+
+static uint8_t vision_fresh(const fc_state_t *st) {
+  return st->est.vision_seen &&
+         st->now_us - st->est.vision_t_us < (uint64_t)(FC_PARAM(st, VIS_TIMEOUT_S) * 1e6f);
+}
+
+static uint8_t request_mode(fc_state_t *st, int mode) {
+  if (mode < 0) return MAV_RESULT_UNSUPPORTED;
+  if (st->mode == FC_MODE_MOTOR_LOSS && st->armed && mode != FC_MODE_MOTOR_LOSS)
+    return MAV_RESULT_DENIED;
+  uint8_t needs_pos = mode == FC_MODE_POSCTL || mode == FC_MODE_OFFBOARD ||
+                      mode == FC_MODE_MISSION || mode == FC_MODE_HOLD ||
+                      mode == FC_MODE_TAKEOFF || mode == FC_MODE_RTL;
+  if (st->armed && needs_pos && !vision_fresh(st)) return MAV_RESULT_DENIED;
+  if ((mode == FC_MODE_OFFBOARD || mode == FC_MODE_MISSION) && st->armed &&
+      st->now_us - st->target.t_us > 500000u)
+    return MAV_RESULT_DENIED; /* PX4: offboard needs a live setpoint stream first */
+  if ((mode == FC_MODE_TAKEOFF || mode == FC_MODE_LAND || mode == FC_MODE_RTL) && !st->armed)
+    return MAV_RESULT_DENIED;
+  fc_set_mode(st, (fc_mode_t)mode);
+  return MAV_RESULT_ACCEPTED;
+}
+
+/* ---- parameters ---- */
+static void send_param(fc_state_t *st, int index) {
+  char name[17];
+  fc_params_name(index, name);
+  uint8_t type = fc_params_type(index) == FC_PT_INT ? MAV_PARAM_TYPE_INT32 : MAV_PARAM_TYPE_REAL32;
+  SEND(st, param_value, name, st->params.value[index], type, FC_PARAM_COUNT, (uint16_t)index);
+}
+
+static void handle_param_set(fc_state_t *st, const mavlink_message_t *msg) {
+  mavlink_param_set_t p;
+  mavlink_msg_param_set_decode(msg, &p);
+  if (p.target_system != sysid(st) || (p.target_component != FC_COMP_ID && p.target_component))
+    return;
+  char name[17];
+  memcpy(name, p.param_id, 16);
+  name[16] = '\0';
+  int index = fc_params_find(name);
+  if (index < 0) {
+    st->counters.rx_unhandled++;
+    return;
+  }
+  float before = st->params.value[index];
+  if (fc_params_set(&st->params, index, p.param_value) != 0) {
+    st->counters.cmd_refused++;
+    fc_statustext(st, SEV_WARNING, FC_TEXT_PARAM_RANGE);
+  } else if (st->params.value[index] != before) {
+    st->params_dirty = 1;
+  }
+  send_param(st, index); /* the current value, changed or not, is the answer */
+}
+
+static void handle_param_read(fc_state_t *st, const mavlink_message_t *msg) {
+  mavlink_param_request_read_t p;
+  mavlink_msg_param_request_read_decode(msg, &p);
+  if (p.target_system != sysid(st) || (p.target_component != FC_COMP_ID && p.target_component))
+    return;
+  int index = p.param_index;
+  if (index < 0) {
+    char name[17];
+    memcpy(name, p.param_id, 16);
+    name[16] = '\0';
+    index = fc_params_find(name);
+  }
+  if (index < 0 || index >= FC_PARAM_COUNT) {
+    st->counters.rx_unhandled++;
+    return;
+  }
+  send_param(st, index);
+}
+
+/* ---- commands ---- */
+static uint8_t stream_param_for(float msg_id) {
+  switch ((int)msg_id) {
+    case MAVLINK_MSG_ID_HIGHRES_IMU: return FC_P_SR_IMU_HZ;
+    case MAVLINK_MSG_ID_ATTITUDE:
+    case MAVLINK_MSG_ID_ATTITUDE_QUATERNION: return FC_P_SR_ATT_HZ;
+    case MAVLINK_MSG_ID_LOCAL_POSITION_NED: return FC_P_SR_POS_HZ;
+    case MAVLINK_MSG_ID_SERVO_OUTPUT_RAW:
+    case MAVLINK_MSG_ID_ESC_STATUS: return FC_P_SR_MOT_HZ;
+    case MAVLINK_MSG_ID_SYS_STATUS:
+    case MAVLINK_MSG_ID_BATTERY_STATUS:
+    case MAVLINK_MSG_ID_EXTENDED_SYS_STATE: return FC_P_SR_SYS_HZ;
+    default: return 0xFF;
+  }
+}
+
+static void send_autopilot_version(fc_state_t *st) {
+  uint64_t caps = MAV_PROTOCOL_CAPABILITY_MAVLINK2 | MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST |
+                  MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED |
+                  MAV_PROTOCOL_CAPABILITY_COMMAND_INT | MAV_PROTOCOL_CAPABILITY_MISSION_INT;
+  uint8_t zero8[8] = {0};
+  uint8_t uid2[18] = {0};
+  SEND(st, autopilot_version, caps, 0x00010000u /* 0.1.0 */, 0, 0, 0, zero8, zero8, zero8, 0, 0,
+       0x5645u, uid2);
+}
+
+static uint8_t do_command(fc_state_t *st, uint16_t cmd, const float p[7]) {
+  for (int i = 0; i < 4; i++) /* params 1-4 are used by every command we accept */
+    if (!fc_finitef(p[i]) && !(cmd == MAV_CMD_NAV_TAKEOFF || cmd == MAV_CMD_NAV_LAND))
+      return MAV_RESULT_DENIED;
+  switch (cmd) {
+    case MAV_CMD_COMPONENT_ARM_DISARM: {
+      uint8_t force = p[1] == FORCE_MAGIC;
+      if (p[0] > 0.5f) {
+        if (st->armed) return MAV_RESULT_ACCEPTED;
+        uint8_t why = fc_arm_check(st, (fc_mode_t)st->mode);
+        if (why != FC_TEXT_NONE && !force) {
+          fc_statustext(st, SEV_CRITICAL, why);
+          return MAV_RESULT_DENIED;
+        }
+        fc_arm(st, 1);
+        return MAV_RESULT_ACCEPTED;
+      }
+      if (!st->armed) return MAV_RESULT_ACCEPTED;
+      if (!st->landed && !force) return MAV_RESULT_DENIED; /* in flight: land first */
+      fc_arm(st, 0);
+      return MAV_RESULT_ACCEPTED;
+    }
+    case MAV_CMD_NAV_TAKEOFF: {
+      if (!st->armed) return MAV_RESULT_DENIED;
+      if (!st->landed && st->mode != FC_MODE_HOLD) return MAV_RESULT_TEMPORARILY_REJECTED;
+      uint8_t r = request_mode(st, FC_MODE_TAKEOFF);
+      /* param 7: altitude above the takeoff point [m] (no GPS: home AMSL is 0) */
+      if (r == MAV_RESULT_ACCEPTED && fc_finitef(p[6]) && p[6] > 0.2f && p[6] < 50.0f)
+        st->takeoff_alt_m = st->est.pos[2] - p[6];
+      return r;
+    }
+    case MAV_CMD_NAV_LAND: return request_mode(st, FC_MODE_LAND);
+    case MAV_CMD_NAV_RETURN_TO_LAUNCH: return request_mode(st, FC_MODE_RTL);
+    case MAV_CMD_DO_SET_MODE:
+      if (!((uint8_t)p[0] & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)) return MAV_RESULT_UNSUPPORTED;
+      return request_mode(st, mode_from_px4((uint8_t)p[1], (uint8_t)p[2]));
+    case VEG_CMD_DO_MOTOR_LOSS: {
+      if (p[0] < 0.0f || p[0] > 3.0f || p[1] < 0.0f || p[1] > 100.0f) return MAV_RESULT_DENIED;
+      if (!st->armed || st->landed) return MAV_RESULT_DENIED;
+      st->lost_motor = (int8_t)p[0];
+      st->lost_motor_thrust = p[1] / 100.0f;
+      st->failsafe |= FC_FS_MOTOR_LOSS;
+      fc_set_mode(st, FC_MODE_MOTOR_LOSS);
+      fc_statustext(st, SEV_CRITICAL, FC_TEXT_MOTOR_LOSS);
+      return MAV_RESULT_ACCEPTED;
+    }
+    case MAV_CMD_SET_MESSAGE_INTERVAL: {
+      uint8_t idx = stream_param_for(p[0]);
+      if (idx == 0xFF) return MAV_RESULT_UNSUPPORTED;
+      float hz = p[1] < 0.0f ? 0.0f : (p[1] == 0.0f ? -1.0f : 1e6f / p[1]);
+      if (hz < 0.0f) { /* 0: back to the default rate */
+        fc_params_t defaults;
+        fc_params_defaults(&defaults);
+        hz = defaults.value[idx];
+      }
+      return fc_params_set(&st->params, idx, hz) == 0 ? MAV_RESULT_ACCEPTED : MAV_RESULT_DENIED;
+    }
+    case MAV_CMD_REQUEST_MESSAGE:
+      if ((int)p[0] == MAVLINK_MSG_ID_AUTOPILOT_VERSION) {
+        send_autopilot_version(st);
+        return MAV_RESULT_ACCEPTED;
+      }
+      return stream_param_for(p[0]) != 0xFF ? MAV_RESULT_ACCEPTED : MAV_RESULT_UNSUPPORTED;
+    case MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+      send_autopilot_version(st);
+      return MAV_RESULT_ACCEPTED;
+    case MAV_CMD_PREFLIGHT_STORAGE:
+      if (st->armed) return MAV_RESULT_DENIED;
+      if ((int)p[0] == 1) {
+        st->params_dirty = 1;
+      } else if ((int)p[0] == 2) {
+        fc_params_defaults(&st->params);
+        st->params_dirty = 1;
+      }
+      return MAV_RESULT_ACCEPTED;
+    default: return MAV_RESULT_UNSUPPORTED;
+  }
+}
+
+static void ack(fc_state_t *st, uint16_t cmd, uint8_t result, const mavlink_message_t *from) {
+  if (result != MAV_RESULT_ACCEPTED) st->counters.cmd_refused++;
+  SEND(st, command_ack, cmd, result, 0, 0, from->sysid, from->compid);
+}
+
+static uint8_t for_us(const fc_state_t *st, uint8_t target_system, uint8_t target_component) {
+  return (target_system == sysid(st) || target_system == 0) &&
+         (target_component == FC_COMP_ID || target_component == 0);
+}
+
+static void handle_command_long(fc_state_t *st, const mavlink_message_t *msg) {
+  mavlink_command_long_t c;
+  mavlink_msg_command_long_decode(msg, &c);
+  if (!for_us(st, c.target_system, c.target_component)) return;
+  float p[7] = {c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7};
+  ack(st, c.command, do_command(st, c.command, p), msg);
+}
+
+static void handle_command_int(fc_state_t *st, const mavlink_message_t *msg) {
+  mavlink_command_int_t c;
+  mavlink_msg_command_int_decode(msg, &c);
+  if (!for_us(st, c.target_system, c.target_component)) return;
+  float p[7] = {c.param1, c.param2, c.param3, c.param4, (float)c.x, (float)c.y, c.z};
+  ack(st, c.command, do_command(st, c.command, p), msg);
+}
+
+/* ---- setpoints, vision, sticks, time ---- */
+#define POS_LIMIT_M 500.0f
+#define VEL_LIMIT_M_S 10.0f
+#define ACC_LIMIT_M_S2 15.0f
+
+static uint8_t all_finite_within(const float *v, uint8_t n, float lim) {
+  for (uint8_t i = 0; i < n; i++)
+    if (!fc_finitef(v[i]) || fc_absf(v[i]) > lim) return 0;
+  return 1;
+}
+
+static void handle_position_target(fc_state_t *st, const mavlink_message_t *msg) {
+  mavlink_set_position_target_local_ned_t t;
+  mavlink_msg_set_position_target_local_ned_decode(msg, &t);
+  if (!for_us(st, t.target_system, t.target_component)) return;
+  uint16_t m = t.type_mask;
+  uint8_t use_pos = (m & 0x7u) == 0, use_vel = (m & 0x38u) == 0, use_acc = (m & 0x1C0u) == 0;
+  uint8_t use_yaw = (m & 0x400u) == 0, use_yaw_rate = (m & 0x800u) == 0;
+  float pos[3] = {t.x, t.y, t.z}, vel[3] = {t.vx, t.vy, t.vz}, acc[3] = {t.afx, t.afy, t.afz};
+  uint8_t ok = (t.coordinate_frame == MAV_FRAME_LOCAL_NED ||
+                t.coordinate_frame == MAV_FRAME_LOCAL_OFFSET_NED) &&
+               (use_pos || use_vel) && !(m & 0x200u) /* force setpoints: unsupported */ &&
+               (!use_pos || all_finite_within(pos, 3, POS_LIMIT_M)) &&
+               (!use_vel || all_finite_within(vel, 3, VEL_LIMIT_M_S)) &&
+               (!use_acc || all_finite_within(acc, 3, ACC_LIMIT_M_S2)) &&
+               (!use_yaw || all_finite_within(&t.yaw, 1, 10.0f)) &&
+               (!use_yaw_rate || all_finite_within(&t.yaw_rate, 1, 10.0f));
+  if (!ok) { /* a bad target is ignored, never half-applied */
+    st->counters.bad_targets++;
+    return;
+  }
+  fc_target_t *tg = &st->target;
+  if (t.coordinate_frame == MAV_FRAME_LOCAL_OFFSET_NED && use_pos)
+    for (int i = 0; i < 3; i++) pos[i] += st->est.pos[i];
+  if (use_pos) memcpy(tg->pos, pos, sizeof(pos));
+  memcpy(tg->vel, use_vel ? vel : (const float[3]){0, 0, 0}, sizeof(vel));
+  memcpy(tg->acc, use_acc ? acc : (const float[3]){0, 0, 0}, sizeof(acc));
+  tg->use_pos_xy = tg->use_pos_z = use_pos;
+  tg->use_vel = use_vel;
+  tg->use_acc = use_acc;
+  tg->use_yaw = use_yaw;
+  tg->yaw = use_yaw ? t.yaw : st->hold_yaw;
+  tg->use_yaw_rate = use_yaw_rate;
+  tg->yaw_rate = use_yaw_rate ? t.yaw_rate : 0.0f;
+  if (!use_pos) { /* velocity-only: integrate a position so that stopping holds in place */
+    memcpy(tg->pos, st->est.pos, sizeof(tg->pos));
+  }
+  tg->t_us = st->now_us;
+}
+
+static void handle_vision(fc_state_t *st, const mavlink_message_t *msg) {
+  mavlink_vision_position_estimate_t v;
+  mavlink_msg_vision_position_estimate_decode(msg, &v);
+  float pos[3] = {v.x, v.y, v.z};
+  /* stale, future or uncertain estimates are refused rather than used as fresh */
+  uint64_t stamp = v.usec ? v.usec : st->now_us;
+  uint8_t ok = all_finite_within(pos, 3, 1e4f) && stamp <= st->now_us + 100000u &&
+               stamp + 500000u >= st->now_us &&
+               !(fc_finitef(v.covariance[0]) && v.covariance[0] > 0.25f);
+  if (!ok) {
+    st->counters.bad_vision++;
+    return;
+  }
+  fc_estimator_vision(st, stamp, pos, v.yaw, v.reset_counter);
+}
+
+static void handle_manual(fc_state_t *st, const mavlink_message_t *msg) {
+  mavlink_manual_control_t mc;
+  mavlink_msg_manual_control_decode(msg, &mc);
+  if (mc.target != sysid(st)) return;
+  if (mc.x < -1000 || mc.x > 1000 || mc.y < -1000 || mc.y > 1000 || mc.z < 0 || mc.z > 1000 ||
+      mc.r < -1000 || mc.r > 1000) {
+    st->counters.bad_targets++;
+    return;
+  }
+  st->stick[0] = mc.x / 1000.0f;
+  st->stick[1] = mc.y / 1000.0f;
+  st->stick[2] = mc.z / 1000.0f;
+  st->stick[3] = mc.r / 1000.0f;
+  st->stick_t_us = st->now_us;
+}
+
+static void handle_timesync(fc_state_t *st, const mavlink_message_t *msg) {
+  mavlink_timesync_t ts;
+  mavlink_msg_timesync_decode(msg, &ts);
+  if (ts.tc1 != 0) return; /* a reply to someone else's request */
+  SEND(st, timesync, (int64_t)(st->now_us * 1000u), ts.ts1);
+}
+
+static void handle_message(fc_state_t *st, const mavlink_message_t *msg) {
+  st->counters.rx_msgs++;
+  switch (msg->msgid) {
+    case MAVLINK_MSG_ID_HEARTBEAT:
+      if (msg->sysid == sysid(st) && msg->compid != FC_COMP_ID) {
+        st->companion_hb_us = st->now_us;
+        st->companion_seen = 1;
+      }
+      break;
+    case MAVLINK_MSG_ID_PARAM_REQUEST_LIST:
+      if (mavlink_msg_param_request_list_get_target_system(msg) == sysid(st)) st->param_send_index = 0;
+      break;
+    case MAVLINK_MSG_ID_PARAM_REQUEST_READ: handle_param_read(st, msg); break;
+    case MAVLINK_MSG_ID_PARAM_SET: handle_param_set(st, msg); break;
+    case MAVLINK_MSG_ID_COMMAND_LONG: handle_command_long(st, msg); break;
+    case MAVLINK_MSG_ID_COMMAND_INT: handle_command_int(st, msg); break;
+    case MAVLINK_MSG_ID_SET_MODE:
+      if (mavlink_msg_set_mode_get_target_system(msg) == sysid(st)) {
+        uint32_t cm = mavlink_msg_set_mode_get_custom_mode(msg);
+        request_mode(st, mode_from_px4((uint8_t)(cm >> 16), (uint8_t)(cm >> 24)));
+      }
+      break;
+    case MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: handle_position_target(st, msg); break;
+    case MAVLINK_MSG_ID_VISION_POSITION_ESTIMATE: handle_vision(st, msg); break;
+    case MAVLINK_MSG_ID_MANUAL_CONTROL: handle_manual(st, msg); break;
+    case MAVLINK_MSG_ID_TIMESYNC: handle_timesync(st, msg); break;
+    default: st->counters.rx_unhandled++; break;
+  }
+}
+
+void fc_mavlink_handle_byte(fc_state_t *st, uint8_t byte) {
+  fc_mav_rx_t *rx = &st->mav_rx;
+  uint8_t r = mavlink_frame_char_buffer(&rx->msg, &rx->status, byte, 0, 0);
+  if (r == MAVLINK_FRAMING_OK) {
+    handle_message(st, &rx->msg);
+  } else if (r == MAVLINK_FRAMING_BAD_CRC || r == MAVLINK_FRAMING_BAD_SIGNATURE) {
+    st->counters.rx_errors++;
+  }
+}
+
+/* ---- telemetry ---- */
+enum { S_IMU, S_ATT, S_POS, S_MOT, S_SYS, S_HB, S_COUNT };
+
+static uint8_t due(fc_state_t *st, uint8_t s, float hz, float dt) {
+  if (!(hz > 0.0f)) return 0;
+  float period = 1.0f / hz;
+  st->sched_s[s] += dt;
+  if (st->sched_s[s] < period) return 0;
+  st->sched_s[s] -= period;
+  if (st->sched_s[s] > period) st->sched_s[s] = 0.0f; /* fell behind: do not burst */
+  return 1;
+}
+
+static void send_heartbeat(fc_state_t *st) {
+  uint8_t base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_STABILIZE_ENABLED;
+  if (st->armed) base |= MAV_MODE_FLAG_SAFETY_ARMED;
+  if (st->mode >= FC_MODE_POSCTL) base |= MAV_MODE_FLAG_GUIDED_ENABLED;
+  if (st->mode >= FC_MODE_MISSION) base |= MAV_MODE_FLAG_AUTO_ENABLED;
+  if (st->mode <= FC_MODE_POSCTL) base |= MAV_MODE_FLAG_MANUAL_INPUT_ENABLED;
+  uint8_t status = st->armed ? MAV_STATE_ACTIVE : MAV_STATE_STANDBY;
+  if (!st->est.att_ok) status = MAV_STATE_CALIBRATING;
+  if (st->failsafe & (FC_FS_COMPANION_LOST | FC_FS_VISION_LOST | FC_FS_BATTERY_LOW))
+    status = st->armed ? MAV_STATE_CRITICAL : status;
+  if (st->mode == FC_MODE_MOTOR_LOSS) status = MAV_STATE_EMERGENCY;
+  SEND(st, heartbeat, MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, base, custom_mode(st), status);
+}
+
+static void send_sys(fc_state_t *st) {
+  uint8_t phase = st->sys_msg_phase++ % 3u;
+  uint16_t mv = (uint16_t)fc_clampf(st->battery_v * 1000.0f, 0, 65000);
+  int16_t ca = (int16_t)fc_clampf(st->battery_a * 100.0f, -1, 32000);
+  if (phase == 0) {
+    uint32_t sensors = MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV_SYS_STATUS_SENSOR_3D_ACCEL |
+                       MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS |
+                       MAV_SYS_STATUS_SENSOR_VISION_POSITION | MAV_SYS_STATUS_SENSOR_BATTERY;
+    uint32_t healthy = sensors;
+    if (st->failsafe & FC_FS_IMU_LOST)
+      healthy &= ~(uint32_t)(MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV_SYS_STATUS_SENSOR_3D_ACCEL);
+    if (!vision_fresh(st)) healthy &= ~(uint32_t)MAV_SYS_STATUS_SENSOR_VISION_POSITION;
+    if (st->failsafe & FC_FS_BATTERY_LOW) healthy &= ~(uint32_t)MAV_SYS_STATUS_SENSOR_BATTERY;
+    if (st->lost_motor >= 0) healthy &= ~(uint32_t)MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
+    uint16_t errs = (uint16_t)(st->counters.rx_errors > 65535u ? 65535u : st->counters.rx_errors);
+    int8_t remaining = (int8_t)fc_clampf((st->battery_v / 3.0f - 3.5f) / 0.7f * 100.0f, 0, 100);
+    SEND(st, sys_status, sensors, sensors, healthy, 0, mv, ca, remaining, 0, errs, 0, 0, 0, 0,
+         0, 0, 0);
+  } else if (phase == 1) {
+    uint16_t cells[10] = {mv, UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX,
+                          UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX};
+    uint16_t ext[4] = {0, 0, 0, 0};
+    SEND(st, battery_status, 0, MAV_BATTERY_FUNCTION_ALL, MAV_BATTERY_TYPE_LIPO, INT16_MAX, cells,
+         ca, -1, -1, -1, 0, MAV_BATTERY_CHARGE_STATE_OK, ext, 0, 0);
+  } else {
+    uint8_t landed = !st->armed || st->landed ? MAV_LANDED_STATE_ON_GROUND
+                     : (st->mode == FC_MODE_TAKEOFF ? MAV_LANDED_STATE_TAKEOFF
+                        : ((st->mode == FC_MODE_LAND || st->mode == FC_MODE_MOTOR_LOSS)
+                               ? MAV_LANDED_STATE_LANDING
+                               : MAV_LANDED_STATE_IN_AIR));
+    SEND(st, extended_sys_state, MAV_VTOL_STATE_MC, landed);
+  }
+}
+
+void fc_mavlink_telemetry(fc_state_t *st, const fc_inputs_t *in, float dt) {
+  uint32_t t_ms = (uint32_t)((st->now_us - st->boot_us) / 1000u);
+  if (in->imu_ok) {
+    for (int i = 0; i < 3; i++) {
+      st->imu_sum[i] += in->accel_m_s2[i];
+      st->imu_sum[3 + i] += in->gyro_rad_s[i];
+    }
+    st->imu_n++;
+  }
+  if (due(st, S_HB, 1.0f, dt)) send_heartbeat(st);
+  if (due(st, S_IMU, FC_PARAM(st, SR_IMU_HZ), dt) && st->imu_n) {
+    /* the mean over the interval: what a VIO preintegrator wants at a lower rate */
+    float n = (float)st->imu_n;
+    float alt = st->est.baro_init ? fc_estimator_baro_alt_m(st->baro_pa) : 0.0f;
+    SEND(st, highres_imu, st->now_us, st->imu_sum[0] / n, st->imu_sum[1] / n, st->imu_sum[2] / n,
+         st->imu_sum[3] / n, st->imu_sum[4] / n, st->imu_sum[5] / n, 0, 0, 0,
+         st->baro_pa / 100.0f, 0, alt, 25.0f, (uint16_t)0x1A3F, 0);
+    memset(st->imu_sum, 0, sizeof(st->imu_sum));
+    st->imu_n = 0;
+  }
+  if (due(st, S_ATT, FC_PARAM(st, SR_ATT_HZ), dt)) {
+    float r, p, y;
+    fc_quat_to_euler(st->est.q, &r, &p, &y);
+    const float *w = st->est.rate_rad_s;
+    SEND(st, attitude, t_ms, r, p, y, w[0], w[1], w[2]);
+    float q[4] = {st->est.q.w, st->est.q.x, st->est.q.y, st->est.q.z};
+    float rep[4] = {0, 0, 0, 0};
+    SEND(st, attitude_quaternion, t_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2], rep);
+  }
+  if (due(st, S_POS, FC_PARAM(st, SR_POS_HZ), dt)) {
+    const float *p = st->est.pos, *v = st->est.vel;
+    SEND(st, local_position_ned, t_ms, p[0], p[1], p[2], v[0], v[1], v[2]);
+  }
+  if (due(st, S_MOT, FC_PARAM(st, SR_MOT_HZ), dt)) {
+    uint16_t pwm[FC_MOTORS];
+    for (int i = 0; i < FC_MOTORS; i++)
+      pwm[i] = st->armed ? (uint16_t)(1000.0f + 1000.0f * st->motor_u[i]) : 1000u;
+    SEND(st, servo_output_raw, (uint32_t)st->now_us, 0, pwm[0], pwm[1], pwm[2], pwm[3], 0, 0, 0, 0,
+         0, 0, 0, 0, 0, 0, 0, 0);
+    if (st->esc_rpm_ok) {
+      int32_t rpm[4];
+      float volt[4], amp[4];
+      for (int i = 0; i < FC_MOTORS; i++) {
+        rpm[i] = (int32_t)st->esc_rpm[i];
+        volt[i] = st->battery_v;
+        amp[i] = st->battery_a / 4.0f;
+      }
+      SEND(st, esc_status, 0, st->now_us, rpm, volt, amp);
+    }
+  }
+  if (due(st, S_SYS, 3.0f * FC_PARAM(st, SR_SYS_HZ), dt)) send_sys(st);
+  /* parameter list: a few per step, only while the ring has room for them */
+  for (uint8_t k = 0; k < 4 && st->param_send_index < FC_PARAM_COUNT; k++) {
+    if (ring_free(&st->tx) < 40u) break;
+    send_param(st, st->param_send_index++);
+  }
+}

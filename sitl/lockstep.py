@@ -1,0 +1,293 @@
+"""Lockstep simulation of the vehicle around the real firmware.
+
+Physics at 1 kHz, the firmware (host build of fc_firmware) at its loop rate fed with the
+sensor samples the AVR would see, its motor commands driving the rotors, its UART carried as
+MAVLink bytes both ways. Deterministic for a seed. Tests are written as flights (PX4 style):
+wait healthy, arm, take off, go to, land, each step with a simulated-time timeout.
+
+The physics backend is pluggable; :class:`ReferenceVehicle` (NumPy rigid body + rotor model)
+is the default here. ``sitl.vehicle`` puts the same rotors on a pybullet body with worlds
+and a camera.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from companion.airframe import Airframe, load_airframe
+from companion.link import dialect
+from companion.link.framing import Codec, FrameScanner
+from sitl.firmware import MODES, Firmware, SensorSample
+from sitl.rigid_body import BodyState, RigidBody, quat_to_euler
+from sitl.rotors import Rotors
+from sitl.sensors import Baro, Battery, Imu
+
+PHYSICS_HZ = 1000
+FW_HZ = 250
+BARO_HZ = 50
+MOTOR_EFFICIENCY = 0.7  # electrical -> shaft power (assumed)
+
+
+class ReferenceVehicle:
+    """NumPy rigid body with the rotor model: the default physics backend."""
+
+    def __init__(self, af: Airframe, state: BodyState | None = None) -> None:
+        self.af = af
+        self.body = RigidBody(af, state)
+        self.rotors = Rotors(af)
+        self.ext_force_w = np.zeros(3)
+        self.ext_torque_b = np.zeros(3)
+
+    @property
+    def state(self) -> BodyState:
+        """Ground truth."""
+        return self.body.s
+
+    def step(self, u: np.ndarray, dt: float) -> None:
+        """Advance the rotors and the body by ``dt`` under motor commands ``u``."""
+        self.rotors.step(u, dt)
+        f, tau = self.rotors.body_wrench()
+        self.body.step(f, tau + self.ext_torque_b, dt, self.ext_force_w)
+
+    def specific_force_body(self) -> np.ndarray:
+        """Ideal accelerometer reading."""
+        return self.body.specific_force_body()
+
+    def electrical_current_a(self, voltage_v: float) -> float:
+        """Battery current drawn by the motors: sum(km w^3) / (eta V)."""
+        r = self.rotors
+        return float((r.km * r.w**3).sum() / (MOTOR_EFFICIENCY * max(voltage_v, 1.0)))
+
+
+@dataclass
+class Sample:
+    """One logged step of ground truth and firmware state."""
+
+    t_s: float
+    pos: np.ndarray
+    vel: np.ndarray
+    euler: np.ndarray
+    rate: np.ndarray
+    motor_u: np.ndarray
+    mode: str
+    armed: bool
+    est_pos: np.ndarray
+
+
+@dataclass
+class LockstepConfig:
+    """What to simulate."""
+
+    seed: int = 0
+    airframe: str = "veg_quad"
+    mocap: bool = True  # feed ground-truth VISION_POSITION_ESTIMATE
+    mocap_hz: float = 30.0
+    mocap_latency_s: float = 0.0
+    heartbeat: bool = True  # send companion heartbeats at 1 Hz
+    sensor_noise: bool = True
+    esc_telemetry: bool = True
+    param_path: str | None = None
+    log_every: int = 10  # physics steps between log samples
+    initial_state: BodyState | None = None
+    params: dict[str, float] = field(default_factory=dict)
+
+
+class Lockstep:
+    """Firmware + physics + sensors, stepped together on the simulation clock."""
+
+    def __init__(self, config: LockstepConfig | None = None, vehicle: Any = None) -> None:
+        self.cfg = config or LockstepConfig()
+        self.rng = np.random.default_rng(self.cfg.seed)
+        self.af = load_airframe(self.cfg.airframe)
+        self.vehicle = vehicle or ReferenceVehicle(self.af, self.cfg.initial_state)
+        self.fw = Firmware(self.cfg.param_path)
+        for name, value in self.cfg.params.items():
+            self.fw.set_param(name, value)
+        self.imu = Imu(self.rng, FW_HZ, noise=self.cfg.sensor_noise)
+        self.baro = Baro(self.rng, noise=self.cfg.sensor_noise)
+        self.battery = Battery()
+        self.mav = dialect.load()
+        self.codec = Codec(1, 191)  # the companion's nav component
+        self.vio_codec = Codec(1, 197)
+        self.scanner = FrameScanner()
+        self.t_us = 0
+        self.step_count = 0
+        self.u = np.zeros(4)
+        self.rx_pending = bytearray()
+        self.messages: list[Any] = []
+        self.log: list[Sample] = []
+        self.imu_ok = True
+        self.baro_ok = True
+        self.vision_enabled = True
+        self.heartbeat_enabled = self.cfg.heartbeat
+        self.voltage_v = 12.6
+        self.current_a = 0.0
+        self._last_baro_pa = self.baro.read(0.0)
+        self._next_mocap_us = 0
+        self._next_hb_us = 0
+        self._mocap_queue: list[tuple[int, bytes]] = []
+        self.ticks_hook: list[Callable[[Lockstep], None]] = []
+
+    # ---- time ----
+    @property
+    def t_s(self) -> float:
+        """Simulation time [s]."""
+        return self.t_us * 1e-6
+
+    def send(self, msg: Any, codec: Codec | None = None) -> None:
+        """Send a MAVLink message to the FC's UART (packed, delivered on the next FC step)."""
+        self.rx_pending += (codec or self.codec).pack(msg)
+
+    def step(self) -> None:
+        """One physics step (1 ms); the firmware runs every 1000/FW_HZ steps."""
+        dt = 1.0 / PHYSICS_HZ
+        if self.step_count % (PHYSICS_HZ // FW_HZ) == 0:
+            self._firmware_step()
+        self.vehicle.step(self.u, dt)
+        v, a = self.battery.step(self.vehicle.electrical_current_a(self.voltage_v), dt)
+        self.voltage_v, self.current_a = v, a
+        self.step_count += 1
+        self.t_us = self.step_count * (1_000_000 // PHYSICS_HZ)
+        if self.step_count % self.cfg.log_every == 0:
+            self._log()
+        for hook in self.ticks_hook:
+            hook(self)
+
+    def _firmware_step(self) -> None:
+        s = self.vehicle.state
+        imu = self.imu.read(s.rate_rad_s, self.vehicle.specific_force_body())
+        if self.step_count % (PHYSICS_HZ // BARO_HZ) == 0:
+            self._last_baro_pa = self.baro.read(s.pos_m[2])
+            baro_new = True
+        else:
+            baro_new = False
+        self._companion_traffic()
+        sample = SensorSample(
+            t_us=self.t_us,
+            gyro_rad_s=imu.gyro_rad_s,
+            accel_m_s2=imu.accel_m_s2,
+            baro_pa=self._last_baro_pa,
+            battery_v=self.voltage_v,
+            battery_a=self.current_a,
+            esc_rpm=self.vehicle.rotors.rpm() if self.cfg.esc_telemetry else None,
+            imu_ok=self.imu_ok,
+            baro_ok=self.baro_ok and baro_new,
+            battery_ok=True,
+        )
+        rx = bytes(self.rx_pending)
+        self.rx_pending.clear()
+        self.u, tx = self.fw.step(sample, rx)
+        if tx:
+            self.messages.extend(self.scanner.feed(tx))
+
+    def _companion_traffic(self) -> None:
+        mav = self.mav
+        if self.heartbeat_enabled and self.t_us >= self._next_hb_us:
+            self.send(mav.MAVLink_heartbeat_message(mav.MAV_TYPE_ONBOARD_CONTROLLER,
+                                                     mav.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3))
+            self._next_hb_us += 1_000_000
+        if self.cfg.mocap and self.vision_enabled and self.t_us >= self._next_mocap_us:
+            s = self.vehicle.state
+            roll, pitch, yaw = quat_to_euler(s.q)
+            cov = [float("nan")] * 21
+            cov[0] = cov[6] = cov[11] = 1e-4
+            msg = mav.MAVLink_vision_position_estimate_message(
+                self.t_us, *map(float, s.pos_m), float(roll), float(pitch), float(yaw), cov, 0
+            )
+            deliver_us = self.t_us + int(self.cfg.mocap_latency_s * 1e6)
+            self._mocap_queue.append((deliver_us, self.vio_codec.pack(msg)))
+            self._next_mocap_us += int(1e6 / self.cfg.mocap_hz)
+        while self._mocap_queue and self._mocap_queue[0][0] <= self.t_us:
+            self.rx_pending += self._mocap_queue.pop(0)[1]
+
+    def _log(self) -> None:
+        s = self.vehicle.state
+        d = self.fw.debug()
+        self.log.append(
+            Sample(self.t_s, s.pos_m.copy(), s.vel_m_s.copy(), quat_to_euler(s.q),
+                   s.rate_rad_s.copy(), self.u.copy(), d.mode_name, bool(d.armed),
+                   np.array(list(d.pos)))
+        )
+
+    # ---- flight-test helpers ----
+    def run(self, seconds: float) -> None:
+        """Advance the simulation by ``seconds``."""
+        for _ in range(round(seconds * PHYSICS_HZ)):
+            self.step()
+
+    def run_until(self, pred: Callable[[], bool], timeout_s: float) -> bool:
+        """Step until ``pred()`` holds (checked every FC step) or the timeout; return pred()."""
+        end = self.step_count + int(timeout_s * PHYSICS_HZ)
+        while self.step_count < end:
+            self.step()
+            if self.step_count % (PHYSICS_HZ // FW_HZ) == 0 and pred():
+                return True
+        return pred()
+
+    def command(self, command: int, *params: float, timeout_s: float = 1.0) -> int:
+        """COMMAND_LONG to the FC; returns the COMMAND_ACK result (-1 when none arrives)."""
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        start = len(self.messages)
+        self.send(self.mav.MAVLink_command_long_message(1, 1, command, 0, *p))
+        result: list[int] = []
+
+        def acked() -> bool:
+            for m in self.messages[start:]:
+                if m.get_type() == "COMMAND_ACK" and m.command == command:
+                    result.append(m.result)
+                    return True
+            return False
+
+        self.run_until(acked, timeout_s)
+        return result[0] if result else -1
+
+    def set_mode(self, name: str) -> int:
+        """DO_SET_MODE with the PX4 encoding the firmware uses."""
+        main, sub = PX4_MODES[name]
+        return self.command(self.mav.MAV_CMD_DO_SET_MODE, 1, main, sub)
+
+    def arm(self, force: bool = False) -> int:
+        """Arm through MAVLink."""
+        return self.command(self.mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196 if force else 0)
+
+    def goto(self, north: float, east: float, down: float, yaw: float = 0.0) -> None:
+        """One SET_POSITION_TARGET_LOCAL_NED (position + yaw)."""
+        mask = 0b0000_1001_1111_1000  # use x, y, z and yaw only
+        self.send(self.mav.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, self.mav.MAV_FRAME_LOCAL_NED, mask, north, east, down, 0, 0, 0, 0, 0, 0,
+            yaw, 0))
+
+    def stream_target(self, north: float, east: float, down: float, seconds: float,
+                      yaw: float = 0.0, hz: float = 20.0) -> None:
+        """Stream a position target at ``hz`` for ``seconds`` (as the executor does)."""
+        for _ in range(int(seconds * hz)):
+            self.goto(north, east, down, yaw)
+            self.run(1.0 / hz)
+
+    def mode(self) -> str:
+        """Current firmware mode name."""
+        return self.fw.debug().mode_name
+
+    def wait_healthy(self, timeout_s: float = 5.0) -> bool:
+        """Attitude settled and (with mocap) a fresh position estimate."""
+        def healthy() -> bool:
+            d = self.fw.debug()
+            return bool(d.att_ok) and (not self.cfg.mocap or bool(d.vision_ok))
+
+        return self.run_until(healthy, timeout_s)
+
+    def truth_euler_deg(self) -> np.ndarray:
+        """Ground-truth roll, pitch, yaw in degrees."""
+        return np.degrees(quat_to_euler(self.vehicle.state.q))
+
+
+#: Veg mode name -> PX4 (main mode, sub mode), as the firmware encodes them.
+PX4_MODES = {
+    "STABILIZED": (7, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "OFFBOARD": (6, 0),
+    "MISSION": (4, 4), "HOLD": (4, 3), "TAKEOFF": (4, 2), "LAND": (4, 6), "RTL": (4, 5),
+}
+assert set(PX4_MODES) | {"MOTOR_LOSS"} == set(MODES)
