@@ -3,7 +3,8 @@
 * IMU, InvenSense MPU-9250 (datasheet PS-MPU-9250A-01 rev 1.1, table 1/2): gyro rate noise
   density 0.01 deg/s/sqrt(Hz), accel noise density 300 ug/sqrt(Hz); initial bias within
   +-5 deg/s (gyro, typically far less after calibration: we draw 0.5 deg/s 1-sigma) and
-  +-60 mg (accel, drawn 20 mg 1-sigma); bias random walk assumed 1e-4 rad/s/sqrt(s).
+  +-60 mg (accel, before calibration; what is left after the usual six-position accel
+  calibration is drawn, 3 mg 1-sigma, assumed); bias random walk assumed 1e-4 rad/s/sqrt(s).
 * Barometer, Bosch BMP280 (datasheet BST-BMP280-DS001 rev 1.14, table 2): RMS noise 1.3 Pa
   in standard resolution; pressure from the ISA barometric formula.
 * Battery: 3S LiPo, 12.6 V full, internal resistance 30 mOhm (assumed).
@@ -19,7 +20,7 @@ import numpy as np
 GYRO_NOISE_DENSITY = math.radians(0.01)  # rad/s/sqrt(Hz)
 ACCEL_NOISE_DENSITY = 300e-6 * 9.80665  # m/s^2/sqrt(Hz)
 GYRO_BIAS_SIGMA = math.radians(0.5)
-ACCEL_BIAS_SIGMA = 0.02 * 9.80665
+ACCEL_BIAS_SIGMA = 0.003 * 9.80665  # residual after calibration
 GYRO_BIAS_WALK = 1e-4  # rad/s/sqrt(s)
 BARO_NOISE_PA = 1.3
 SEA_LEVEL_PA = 101325.0

@@ -146,6 +146,7 @@ typedef struct fc_state {
   /* mode bookkeeping */
   uint64_t mode_t_us;     /* when the current mode was entered */
   uint64_t companion_hb_us;
+  uint64_t fs_hold_us; /* when the link-loss hold began */
   uint8_t companion_seen;
   float hold_pos[3];
   float hold_yaw;
@@ -218,8 +219,9 @@ uint16_t fc_tx_pending(const fc_state_t *st);
 /* Internal interfaces between the core modules. */
 void fc_estimator_reset(fc_state_t *st);
 void fc_estimator_step(fc_state_t *st, const fc_inputs_t *in, float dt);
-void fc_estimator_vision(fc_state_t *st, uint64_t stamp_us, const float pos[3], float yaw,
-                         uint8_t reset_counter);
+/* att = {roll, pitch} of the vision estimate (NaN: not provided) */
+void fc_estimator_vision(fc_state_t *st, uint64_t stamp_us, const float pos[3],
+                         const float att[2], float yaw, uint8_t reset_counter);
 float fc_estimator_baro_alt_m(float pa);
 
 void fc_control_reset(fc_state_t *st);

@@ -99,15 +99,18 @@ void fc_position_control(fc_state_t *st, float dt) {
     float ep = use_pos ? t->pos[i] - e->pos[i] : 0.0f;
     float ratio = i < 2 ? (kd > 0 ? kp / kd : 0) : (zkd > 0 ? zkp / zkd : 0);
     v_des[i] = vff + ratio * ep;
-    if (use_pos && i < 2 && ki > 0.0f) {
-      st->ctl.xy_int[i] = fc_clampf(st->ctl.xy_int[i] + ki * ep * dt, -2.0f, 2.0f);
-    }
-    if (use_pos && i == 2 && zki > 0.0f) {
-      st->ctl.z_int = fc_clampf(st->ctl.z_int + zki * ep * dt, -0.3f * FC_G, 0.3f * FC_G);
-    }
   }
   limit_xy(&v_des[0], &v_des[1], FC_PARAM(st, POS_VEL_MAX));
   v_des[2] = fc_clampf(v_des[2], -FC_PARAM(st, Z_VEL_MAX), FC_PARAM(st, Z_VEL_MAX));
+  /* integral of the velocity error (PX4's velocity-loop I): removes hover-thrust, wind and
+   * attitude-bias offsets without winding up on position steps */
+  for (int i = 0; i < 2; i++) {
+    if (ki > 0.0f)
+      st->ctl.xy_int[i] = fc_clampf(st->ctl.xy_int[i] + ki * (v_des[i] - e->vel[i]) * dt, -2.0f, 2.0f);
+  }
+  if (zki > 0.0f)
+    st->ctl.z_int = fc_clampf(st->ctl.z_int + zki * (v_des[2] - e->vel[2]) * dt, -0.3f * FC_G,
+                              0.3f * FC_G);
   for (int i = 0; i < 3; i++) {
     float k = i < 2 ? kd : zkd;
     acc[i] = k * (v_des[i] - e->vel[i]) + (t->use_acc ? t->acc[i] : 0.0f);

@@ -8,10 +8,14 @@
 
 #define FC_G FC_AF_GRAVITY_M_S2
 #define ACCEL_GATE 0.25f          /* accel correction only when |a| within 25 % of g */
-#define ATT_SETTLE_STEPS (FC_LOOP_HZ / 2)
+#define ATT_SETTLE_STEPS FC_LOOP_HZ  /* 1 s: gyro bias learnt at rest first */
+#define REST_BIAS_TAU_S 0.3f        /* gyro calibration at rest: low-pass time constant */
+#define REST_RATE_MAX 0.1f          /* rad/s: still enough to learn the gyro bias */
+#define VISION_BIAS_K 0.5f          /* gyro-bias gain on the vision attitude error */
 #define ALIGN_BOOST_STEPS (2 * FC_LOOP_HZ) /* faster Mahony gain for the first 2 s */
 #define BARO_M_PER_PA 0.0843f     /* dh/dp near sea level: 1 / (rho g), rho = 1.21 kg/m^3 */
 #define BARO_BIAS_K 0.002f        /* per step: baro follows vision slowly */
+#define AHRS_FLIGHT_SCALE 0.1f /* accel weight in flight */
 #define HIST_DT_US (1000000u / FC_LOOP_HZ * FC_POS_HIST_STEPS)
 
 float fc_estimator_baro_alt_m(float pa) { return (101325.0f - pa) * BARO_M_PER_PA; }
@@ -55,11 +59,22 @@ static void attitude_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
     corr[1] = mz * vx - mx * vz;
     corr[2] = mx * vy - my * vx;
   }
-  float kp = FC_PARAM(st, AHRS_KP) * (e->att_settle < ALIGN_BOOST_STEPS ? 5.0f : 1.0f);
+  /* A multirotor's accelerometer measures mostly thrust (body z) whatever the tilt, so in
+   * flight gravity is a poor reference: its weight drops, and vision attitude takes over. */
+  float kp = FC_PARAM(st, AHRS_KP);
+  if (e->att_settle < ALIGN_BOOST_STEPS) kp *= 5.0f;
+  if (st->armed && !st->landed) kp *= AHRS_FLIGHT_SCALE;
   float ki = FC_PARAM(st, AHRS_KI);
   float w[3];
+  const float *g = in->gyro_rad_s;
+  uint8_t at_rest = !st->armed && accel_ok && fc_absf(g[0]) < REST_RATE_MAX &&
+                    fc_absf(g[1]) < REST_RATE_MAX && fc_absf(g[2]) < REST_RATE_MAX;
   for (int i = 0; i < 3; i++) {
-    e->gyro_bias[i] = fc_clampf(e->gyro_bias[i] - ki * corr[i] * dt, -0.2f, 0.2f);
+    if (at_rest) { /* standing still: the gyro reads its bias (PX4's gyro calibration) */
+      e->gyro_bias[i] += (g[i] - e->gyro_bias[i]) * (dt / REST_BIAS_TAU_S);
+    } else {
+      e->gyro_bias[i] = fc_clampf(e->gyro_bias[i] - ki * corr[i] * dt, -0.2f, 0.2f);
+    }
     e->rate_rad_s[i] = in->gyro_rad_s[i] - e->gyro_bias[i];
     w[i] = e->rate_rad_s[i] + kp * corr[i];
   }
@@ -133,8 +148,8 @@ void fc_estimator_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
  * timestamp (kept in pos_hist every 20 ms), and the correction is applied now to the
  * current state and to the stored history (so later, older measurements are not corrected
  * twice). Per-update gains form an alpha-beta-gamma filter (Kalata 1984) on each axis. */
-void fc_estimator_vision(fc_state_t *st, uint64_t stamp_us, const float pos[3], float yaw,
-                         uint8_t reset_counter) {
+void fc_estimator_vision(fc_state_t *st, uint64_t stamp_us, const float pos[3],
+                         const float att[2], float yaw, uint8_t reset_counter) {
   fc_estimator_t *e = &st->est;
   float dt_s = e->vision_seen ? (float)(st->now_us - e->vision_t_us) * 1e-6f : 0.0f;
   uint8_t first = !e->vision_seen;
@@ -178,15 +193,30 @@ void fc_estimator_vision(fc_state_t *st, uint64_t stamp_us, const float pos[3], 
       for (int k = 0; k < FC_POS_HIST; k++) e->pos_hist[k][i] += dp;
     }
   }
-  /* Yaw from vision: rotate the estimate about world z toward the measured heading. */
-  if (fc_finitef(yaw)) {
-    float roll, pitch, yaw_est;
-    fc_quat_to_euler(e->q, &roll, &pitch, &yaw_est);
-    float err = fc_wrap_pi(yaw - yaw_est);
+  /* Attitude from vision (VIO knows gravity from its own IMU model, and heading from the
+   * map): rotate the estimate toward it by a fraction per update, the whole way on the first
+   * update and after a reset. err = 2 vec(q^-1 (x) q_vis), body axes. */
+  float roll_v, pitch_v;
+  if (fc_finitef(yaw) && fc_finitef(att[0]) && fc_finitef(att[1])) {
+    roll_v = att[0];
+    pitch_v = att[1];
+    fc_quat_t qv = fc_quat_from_euler(roll_v, pitch_v, yaw);
     float frac = (first || reset) ? 1.0f : fc_clampf(FC_PARAM(st, AHRS_YAW_K) * dt_s, 0.0f, 1.0f);
-    float half = 0.5f * frac * err;
-    fc_quat_t qz = {cosf(half), 0.0f, 0.0f, sinf(half)};
-    e->q = fc_quat_normalize(fc_quat_mul(qz, e->q));
+    if (first || reset) {
+      /* only heading is taken whole; tilt stays with the IMU until the next updates */
+      float r0, p0, y0;
+      fc_quat_to_euler(e->q, &r0, &p0, &y0);
+      qv = fc_quat_from_euler(r0, p0, yaw);
+    }
+    fc_quat_t qe = fc_quat_mul(fc_quat_conj(e->q), qv);
+    float sgn = qe.w < 0.0f ? -1.0f : 1.0f;
+    fc_quat_t dq = {1.0f, sgn * frac * qe.x, sgn * frac * qe.y, sgn * frac * qe.z};
+    e->q = fc_quat_normalize(fc_quat_mul(e->q, dq));
+    if (!first && !reset) { /* the same error drives the gyro-bias estimate (Mahony's I term) */
+      float err[3] = {2.0f * sgn * qe.x, 2.0f * sgn * qe.y, 2.0f * sgn * qe.z};
+      for (int i = 0; i < 3; i++)
+        e->gyro_bias[i] = fc_clampf(e->gyro_bias[i] - VISION_BIAS_K * err[i] * dt_s, -0.2f, 0.2f);
+    }
   }
   e->vision_reset_counter = reset_counter;
   e->vision_seen = 1;

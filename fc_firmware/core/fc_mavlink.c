@@ -441,7 +441,8 @@ static void handle_vision(fc_state_t *st, const mavlink_message_t *msg) {
     st->counters.bad_vision++;
     return;
   }
-  fc_estimator_vision(st, stamp, pos, v.yaw, v.reset_counter);
+  float att[2] = {v.roll, v.pitch};
+  fc_estimator_vision(st, stamp, pos, att, v.yaw, v.reset_counter);
 }
 
 static void handle_manual(fc_state_t *st, const mavlink_message_t *msg) {

@@ -135,10 +135,11 @@ static void failsafes(fc_state_t *st, const fc_inputs_t *in) {
   if ((rising & FC_FS_COMPANION_LOST) && m != FC_MODE_LAND) {
     fc_statustext(st, MAV_SEVERITY_CRITICAL, FC_TEXT_FS_COMPANION);
     fc_set_mode(st, FC_MODE_HOLD);
+    st->fs_hold_us = st->now_us;
   }
   /* companion still lost after the hold time: land */
   if ((fs & FC_FS_COMPANION_LOST) && st->mode == FC_MODE_HOLD &&
-      st->now_us - st->mode_t_us > US(FC_PARAM(st, FS_HOLD_S))) {
+      st->now_us - st->fs_hold_us > US(FC_PARAM(st, FS_HOLD_S))) {
     fc_set_mode(st, FC_MODE_LAND);
   }
 }

@@ -36,11 +36,11 @@
   X(TILT_MAX_DEG, FC_PT_FLOAT, 30.0f, 5, 60, "deg", "Largest tilt the position loop asks") \
   X(POS_KP, FC_PT_FLOAT, 3.0f, 0, 20, "1/s2", "Horizontal position gain") \
   X(POS_KD, FC_PT_FLOAT, 3.0f, 0, 20, "1/s", "Horizontal velocity gain") \
-  X(POS_KI, FC_PT_FLOAT, 1.0f, 0, 10, "1/s3", "Horizontal position integral gain") \
+  X(POS_KI, FC_PT_FLOAT, 1.0f, 0, 10, "1/s2", "Horizontal velocity integral gain") \
   X(POS_VEL_MAX, FC_PT_FLOAT, 2.0f, 0.1f, 10, "m/s", "Horizontal speed limit") \
   X(Z_KP, FC_PT_FLOAT, 6.0f, 0, 30, "1/s2", "Vertical position gain") \
   X(Z_KD, FC_PT_FLOAT, 5.0f, 0, 30, "1/s", "Vertical velocity gain") \
-  X(Z_KI, FC_PT_FLOAT, 2.0f, 0, 20, "1/s3", "Vertical integral gain (hover thrust)") \
+  X(Z_KI, FC_PT_FLOAT, 2.0f, 0, 20, "1/s2", "Vertical velocity integral (hover thrust)") \
   X(Z_VEL_MAX, FC_PT_FLOAT, 1.5f, 0.1f, 5, "m/s", "Vertical speed limit") \
   X(MASS_KG, FC_PT_FLOAT, FC_AF_MASS_KG, 0.05f, 10, "kg", "Vehicle mass") \
   X(AHRS_KP, FC_PT_FLOAT, 1.0f, 0, 20, "rad/s", "Mahony proportional gain") \
