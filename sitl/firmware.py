@@ -20,7 +20,7 @@ from companion.errors import VegError
 REPO = Path(__file__).resolve().parent.parent
 FW_DIR = REPO / "fc_firmware"
 LIB_PATH = FW_DIR / "build" / "host" / "libvegfc.so"
-ABI_VERSION = 1
+ABI_VERSION = 2
 TX_CAP = 8192
 
 MODES = (
@@ -34,7 +34,7 @@ class FcInputs(C.Structure):
     """``fc_inputs_t``."""
 
     _fields_ = [
-        ("t_us", C.c_uint64),
+        ("t_us", C.c_uint32),  # fc_time_t: microseconds, wraps after 71.6 min
         ("gyro_rad_s", C.c_float * 3),
         ("accel_m_s2", C.c_float * 3),
         ("baro_pa", C.c_float),
@@ -200,7 +200,7 @@ class Firmware:
     def step(self, s: SensorSample, rx: bytes = b"") -> tuple[np.ndarray, bytes]:
         """Run one control step; return (motor commands 0..1, UART bytes the FC sent)."""
         i = self._in
-        i.t_us = int(s.t_us)
+        i.t_us = int(s.t_us) & 0xFFFFFFFF
         for k in range(3):
             i.gyro_rad_s[k] = float(s.gyro_rad_s[k])
             i.accel_m_s2[k] = float(s.accel_m_s2[k])

@@ -21,22 +21,35 @@ void fc_init(fc_state_t *st, const fc_params_t *params_or_null) {
   for (int i = 0; i < 6; i++) st->sched_s[i] = 0.0013f * (float)i;
 }
 
-void fc_rx_byte(fc_state_t *st, uint8_t byte, uint64_t t_us) {
-  if (t_us > st->now_us) st->now_us = t_us;
+/* Move the clock forward (never back), counting 32-bit wraps for the 64-bit stamps. */
+static void advance_now(fc_state_t *st, fc_time_t t_us) {
+  if (FC_TDIFF(t_us, st->now_us) <= 0) return;
+  if (t_us < st->now_us) st->now_wraps++;
+  st->now_us = t_us;
+}
+
+void fc_rx_byte(fc_state_t *st, uint8_t byte, fc_time_t t_us) {
+  advance_now(st, t_us);
   fc_mavlink_handle_byte(st, byte);
 }
 
 void fc_step(fc_state_t *st, const fc_inputs_t *in, fc_outputs_t *out) {
   const float nominal = 1.0f / (float)FC_LOOP_HZ;
   float dt = nominal;
-  if (st->last_step_us == 0) {
+  if (st->step_count == 0) {
     st->boot_us = in->t_us;
-  } else if (in->t_us > st->last_step_us) {
+    st->now_us = in->t_us;
+  } else {
+    fc_time_t step_us = FC_ELAPSED(in->t_us, st->last_step_us);
     /* a late or early step is integrated with its true length, within reason */
-    dt = fc_clampf((float)(in->t_us - st->last_step_us) * 1e-6f, 0.25f * nominal, 4.0f * nominal);
+    dt = fc_clampf((float)step_us * 1e-6f, 0.25f * nominal, 4.0f * nominal);
+    uint32_t frac = (uint32_t)st->ms_frac_us + step_us;
+    st->boot_ms += frac / 1000u;
+    st->ms_frac_us = (uint16_t)(frac % 1000u);
   }
+  st->step_count++;
   st->last_step_us = in->t_us;
-  if (in->t_us > st->now_us) st->now_us = in->t_us;
+  advance_now(st, in->t_us);
 
   if (in->battery_ok) {
     st->battery_v = in->battery_v;

@@ -21,6 +21,13 @@
 #include "fc_util.h"
 
 #define FC_MOTORS 4
+/* Microseconds since boot, 32-bit: wraps after 71.6 min; every interval is computed as an
+ * unsigned difference, which is right across the wrap (AVR: 64-bit arithmetic costs flash). */
+typedef uint32_t fc_time_t;
+#define FC_ELAPSED(now, then) ((fc_time_t)((now) - (then)))
+/* signed difference a - b, for ordering two nearby times */
+#define FC_TDIFF(a, b) ((int32_t)((fc_time_t)((a) - (b))))
+#define FC_SEC_US(s) ((fc_time_t)((s) * 1e6f))
 #define FC_COMP_ID 1 /* MAV_COMP_ID_AUTOPILOT1 */
 #define FC_POS_HIST 8 /* past position estimates kept for vision latency compensation */
 #define FC_POS_HIST_STEPS 5 /* estimator steps between history entries (20 ms at 250 Hz) */
@@ -49,7 +56,7 @@ typedef enum {
 
 /* What the HAL hands the core each step. */
 typedef struct {
-  uint64_t t_us;              /* monotonic time since boot */
+  fc_time_t t_us;             /* monotonic time since boot (wraps after 71 min) */
   float gyro_rad_s[3];        /* FRD body rates */
   float accel_m_s2[3];        /* FRD specific force (reads -g on z when level at rest) */
   float baro_pa;              /* static pressure */
@@ -78,10 +85,10 @@ typedef struct {
   float acc_ned[3]; /* last specific-force-derived acceleration */
   float pos_hist[FC_POS_HIST][3];
   uint8_t hist_head, hist_count, hist_div;
-  uint64_t hist_t_us;
+  fc_time_t hist_t_us;
   float baro_alt0_m, baro_bias_m;
   uint8_t baro_init, baro_sync;
-  uint64_t vision_t_us;    /* FC time of the last accepted vision update (arrival) */
+  fc_time_t vision_t_us;   /* FC time of the last accepted vision update (arrival) */
   uint8_t vision_reset_counter;
   uint8_t vision_seen;
   float vision_yaw;
@@ -101,7 +108,7 @@ typedef struct {
   float pos[3], vel[3], acc[3];
   float yaw, yaw_rate;
   uint8_t use_pos_xy, use_pos_z, use_vel, use_acc, use_yaw, use_yaw_rate;
-  uint64_t t_us; /* when the companion last sent a target */
+  fc_time_t t_us; /* when the companion last sent a target */
 } fc_target_t;
 
 #if FC_TX_RING_SIZE <= 256u
@@ -133,7 +140,11 @@ typedef struct fc_state {
   fc_tx_ring_t tx;
   fc_mav_rx_t mav_rx;
 
-  uint64_t now_us, boot_us, last_step_us;
+  fc_time_t now_us, boot_us, last_step_us;
+  uint32_t now_wraps;  /* 2^32 us periods: now_us64 = wraps << 32 | now_us */
+  uint32_t boot_ms;    /* time_boot_ms, counted without 64-bit division */
+  uint16_t ms_frac_us;
+  uint32_t step_count;
   uint8_t armed;
   uint8_t mode; /* fc_mode_t */
   uint8_t failsafe;
@@ -144,9 +155,9 @@ typedef struct fc_state {
   float lost_motor_thrust; /* fraction of nominal still available */
 
   /* mode bookkeeping */
-  uint64_t mode_t_us;     /* when the current mode was entered */
-  uint64_t companion_hb_us;
-  uint64_t fs_hold_us; /* when the link-loss hold began */
+  fc_time_t mode_t_us;    /* when the current mode was entered */
+  fc_time_t companion_hb_us;
+  fc_time_t fs_hold_us; /* when the link-loss hold began */
   uint8_t companion_seen;
   float hold_pos[3];
   float hold_yaw;
@@ -156,7 +167,7 @@ typedef struct fc_state {
 
   /* manual control (MANUAL_CONTROL), normalised -1..1 (throttle 0..1) */
   float stick[4];
-  uint64_t stick_t_us;
+  fc_time_t stick_t_us;
 
   /* attitude setpoint (from the position loop or the sticks) */
   fc_quat_t q_sp;
@@ -210,7 +221,7 @@ enum {
 };
 
 void fc_init(fc_state_t *st, const fc_params_t *params_or_null);
-void fc_rx_byte(fc_state_t *st, uint8_t byte, uint64_t t_us);
+void fc_rx_byte(fc_state_t *st, uint8_t byte, fc_time_t t_us);
 void fc_step(fc_state_t *st, const fc_inputs_t *in, fc_outputs_t *out);
 /* Next byte for the UART; returns 0 when the ring is empty (byte untouched). */
 int fc_tx_pop(fc_state_t *st, uint8_t *byte);
@@ -220,7 +231,7 @@ uint16_t fc_tx_pending(const fc_state_t *st);
 void fc_estimator_reset(fc_state_t *st);
 void fc_estimator_step(fc_state_t *st, const fc_inputs_t *in, float dt);
 /* att = {roll, pitch} of the vision estimate (NaN: not provided) */
-void fc_estimator_vision(fc_state_t *st, uint64_t stamp_us, const float pos[3],
+void fc_estimator_vision(fc_state_t *st, fc_time_t stamp_us, const float pos[3],
                          const float att[2], float yaw, uint8_t reset_counter);
 float fc_estimator_baro_alt_m(float pa);
 

@@ -15,64 +15,19 @@ static const float INERTIA[3] = {FC_AF_IXX, FC_AF_IYY, FC_AF_IZZ};
 
 void fc_control_reset(fc_state_t *st) { memset(&st->ctl, 0, sizeof(st->ctl)); }
 
-/* Rotation matrix columns -> quaternion (Shepperd's method). */
-static fc_quat_t quat_from_axes(const float xb[3], const float yb[3], const float zb[3]) {
-  float m00 = xb[0], m11 = yb[1], m22 = zb[2];
-  float tr = m00 + m11 + m22;
-  fc_quat_t q;
-  if (tr > 0.0f) {
-    float s = sqrtf(tr + 1.0f) * 2.0f;
-    q.w = 0.25f * s;
-    q.x = (yb[2] - zb[1]) / s;
-    q.y = (zb[0] - xb[2]) / s;
-    q.z = (xb[1] - yb[0]) / s;
-  } else if (m00 > m11 && m00 > m22) {
-    float s = sqrtf(1.0f + m00 - m11 - m22) * 2.0f;
-    q.w = (yb[2] - zb[1]) / s;
-    q.x = 0.25f * s;
-    q.y = (yb[0] + xb[1]) / s;
-    q.z = (zb[0] + xb[2]) / s;
-  } else if (m11 > m22) {
-    float s = sqrtf(1.0f + m11 - m00 - m22) * 2.0f;
-    q.w = (zb[0] - xb[2]) / s;
-    q.x = (yb[0] + xb[1]) / s;
-    q.y = 0.25f * s;
-    q.z = (zb[1] + yb[2]) / s;
-  } else {
-    float s = sqrtf(1.0f + m22 - m00 - m11) * 2.0f;
-    q.w = (xb[1] - yb[0]) / s;
-    q.x = (zb[0] + xb[2]) / s;
-    q.y = (zb[1] + yb[2]) / s;
-    q.z = 0.25f * s;
-  }
-  return fc_quat_normalize(q);
-}
-
-static void cross(const float a[3], const float b[3], float out[3]) {
-  out[0] = a[1] * b[2] - a[2] * b[1];
-  out[1] = a[2] * b[0] - a[0] * b[2];
-  out[2] = a[0] * b[1] - a[1] * b[0];
-}
-
-static void normalize3(float v[3]) {
-  float n = sqrtf(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-  if (n > 1e-6f) {
-    v[0] /= n;
-    v[1] /= n;
-    v[2] /= n;
-  }
-}
-
-/* Thrust vector F (NED, N) and yaw -> attitude with body z = -F/|F| (thrust acts along -z). */
+/* Thrust vector F (NED, N) and yaw -> attitude whose body z is -F/|F| (thrust acts along
+ * -z): q = q_yaw (x) q_tilt, q_tilt the shortest rotation from e3 to z in the heading frame,
+ * q = [1 + a.b, a x b] normalised for a = e3 (the two-vector quaternion). */
 static fc_quat_t attitude_from_thrust(const float f[3], float yaw) {
-  float zb[3] = {-f[0], -f[1], -f[2]};
-  normalize3(zb);
-  float xc[3] = {cosf(yaw), sinf(yaw), 0.0f};
-  float yb[3], xb[3];
-  cross(zb, xc, yb);
-  normalize3(yb);
-  cross(yb, zb, xb);
-  return quat_from_axes(xb, yb, zb);
+  float n = sqrtf(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+  fc_quat_t q = {1.0f, 0.0f, 0.0f, 0.0f};
+  if (!(n > 1e-3f)) return fc_quat_mul(fc_quat_from_euler(0.0f, 0.0f, yaw), q);
+  float c = cosf(yaw), s = sinf(yaw);
+  float zx = -f[0] / n, zy = -f[1] / n, zz = -f[2] / n;
+  float hx = c * zx + s * zy, hy = -s * zx + c * zy;
+  fc_quat_t tilt = {1.0f + zz, -hy, hx, 0.0f};
+  fc_quat_t qy = {cosf(0.5f * yaw), 0.0f, 0.0f, sinf(0.5f * yaw)};
+  return fc_quat_mul(qy, fc_quat_normalize(tilt));
 }
 
 /* Saturate the horizontal part of v to norm lim. */
@@ -123,14 +78,12 @@ void fc_position_control(fc_state_t *st, float dt) {
   /* never ask for less than 20 % of hover thrust, nor more than 90 % of g upwards */
   acc[2] = fc_clampf(acc[2], -0.9f * FC_G, 0.8f * FC_G);
   float f[3] = {mass * acc[0], mass * acc[1], mass * (acc[2] - FC_G)};
-  float yaw_now, r_, p_;
-  fc_quat_to_euler(e->q, &r_, &p_, &yaw_now);
-  float yaw = st->yaw_free ? yaw_now : (t->use_yaw ? t->yaw : st->hold_yaw);
+  float yaw = st->yaw_free ? fc_quat_yaw(e->q) : (t->use_yaw ? t->yaw : st->hold_yaw);
   st->q_sp = attitude_from_thrust(f, yaw);
   st->yaw_rate_sp = (t->use_yaw_rate && !st->yaw_free) ? t->yaw_rate : 0.0f;
   /* collective: the part of F along the current thrust axis (PX4's projection) */
-  float zb_now[3], down[3] = {0, 0, 1};
-  fc_quat_rotate(e->q, down, zb_now);
+  float zb_now[3];
+  fc_quat_zaxis(e->q, zb_now);
   float thrust = -(f[0] * zb_now[0] + f[1] * zb_now[1] + f[2] * zb_now[2]);
   st->thrust_sp_n = fc_clampf(thrust, 0.0f, 4.0f * FC_AF_T_MAX_N);
 }

@@ -121,8 +121,8 @@ static void baro_step(fc_state_t *st, const fc_inputs_t *in) {
     e->baro_init = 1;
   }
   float z_baro = -(alt - e->baro_alt0_m) - e->baro_bias_m;
-  uint8_t vision_ok = e->vision_seen && (st->now_us - e->vision_t_us) <
-                                            (uint64_t)(FC_PARAM(st, VIS_TIMEOUT_S) * 1e6f);
+  uint8_t vision_ok = e->vision_seen && FC_ELAPSED(st->now_us, e->vision_t_us) <
+                                            FC_SEC_US(FC_PARAM(st, VIS_TIMEOUT_S));
   if (vision_ok) {
     /* vision owns z; the baro's offset follows it so a later vision loss does not jump */
     e->baro_bias_m += BARO_BIAS_K * (z_baro - e->pos[2]);
@@ -148,10 +148,10 @@ void fc_estimator_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
  * timestamp (kept in pos_hist every 20 ms), and the correction is applied now to the
  * current state and to the stored history (so later, older measurements are not corrected
  * twice). Per-update gains form an alpha-beta-gamma filter (Kalata 1984) on each axis. */
-void fc_estimator_vision(fc_state_t *st, uint64_t stamp_us, const float pos[3],
+void fc_estimator_vision(fc_state_t *st, fc_time_t stamp_us, const float pos[3],
                          const float att[2], float yaw, uint8_t reset_counter) {
   fc_estimator_t *e = &st->est;
-  float dt_s = e->vision_seen ? (float)(st->now_us - e->vision_t_us) * 1e-6f : 0.0f;
+  float dt_s = e->vision_seen ? (float)FC_ELAPSED(st->now_us, e->vision_t_us) * 1e-6f : 0.0f;
   uint8_t first = !e->vision_seen;
   uint8_t reset = e->vision_seen && reset_counter != e->vision_reset_counter;
   if (first || reset) {
@@ -173,11 +173,10 @@ void fc_estimator_vision(fc_state_t *st, uint64_t stamp_us, const float pos[3],
     }
     if (first) memset(e->vel, 0, sizeof(e->vel));
   } else {
-    uint64_t lag_us = (uint64_t)(FC_PARAM(st, EST_VIS_LAG_MS) * 1000.0f);
-    uint64_t t_meas = stamp_us > lag_us ? stamp_us - lag_us : 0;
+    fc_time_t t_meas = stamp_us - (fc_time_t)(FC_PARAM(st, EST_VIS_LAG_MS) * 1000.0f);
     const float *ref = e->pos;
-    if (e->hist_count > 0 && t_meas + HIST_DT_US / 2 < e->hist_t_us) {
-      uint64_t back = (e->hist_t_us - t_meas + HIST_DT_US / 2) / HIST_DT_US;
+    if (e->hist_count > 0 && FC_TDIFF(e->hist_t_us, t_meas) > (int32_t)(HIST_DT_US / 2)) {
+      uint32_t back = (FC_ELAPSED(e->hist_t_us, t_meas) + HIST_DT_US / 2) / HIST_DT_US;
       if (back >= e->hist_count) back = e->hist_count - 1;
       ref = e->pos_hist[(e->hist_head + FC_POS_HIST - (uint8_t)back) % FC_POS_HIST];
     }

@@ -11,6 +11,9 @@
 #define MAVLINK_MAX_PAYLOAD_LEN 128
 #define MAVLINK_GET_MSG_ENTRY 1
 #define MAVLINK_COMM_NUM_BUFFERS 1
+/* the FC link is unsigned (DESIGN.md §4): leave the SHA-256 signing code out */
+#define MAVLINK_NO_SIGN_PACKET 1
+#define MAVLINK_NO_SIGNATURE_CHECK 1
 
 #include "mavlink_types.h"
 

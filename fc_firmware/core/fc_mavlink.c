@@ -78,6 +78,10 @@ int fc_tx_pop(fc_state_t *st, uint8_t *byte) {
 
 static uint8_t sysid(const fc_state_t *st) { return (uint8_t)FC_PARAM(st, SYSID_THISMAV); }
 
+static uint64_t now_us64(const fc_state_t *st) {
+  return ((uint64_t)st->now_wraps << 32) | st->now_us;
+}
+
 /* A status block with our sequence number, for the generated *_pack_status functions. */
 static mavlink_status_t tx_status(const fc_state_t *st) {
   mavlink_status_t s;
@@ -177,7 +181,7 @@ static int mode_from_px4(uint8_t main_mode, uint8_t sub_mode) {
 
 static uint8_t vision_fresh(const fc_state_t *st) {
   return st->est.vision_seen &&
-         st->now_us - st->est.vision_t_us < (uint64_t)(FC_PARAM(st, VIS_TIMEOUT_S) * 1e6f);
+         FC_ELAPSED(st->now_us, st->est.vision_t_us) < FC_SEC_US(FC_PARAM(st, VIS_TIMEOUT_S));
 }
 
 static uint8_t request_mode(fc_state_t *st, int mode) {
@@ -189,7 +193,7 @@ static uint8_t request_mode(fc_state_t *st, int mode) {
                       mode == FC_MODE_TAKEOFF || mode == FC_MODE_RTL;
   if (st->armed && needs_pos && !vision_fresh(st)) return MAV_RESULT_DENIED;
   if ((mode == FC_MODE_OFFBOARD || mode == FC_MODE_MISSION) && st->armed &&
-      st->now_us - st->target.t_us > 500000u)
+      FC_ELAPSED(st->now_us, st->target.t_us) > 500000u)
     return MAV_RESULT_DENIED; /* PX4: offboard needs a live setpoint stream first */
   if ((mode == FC_MODE_TAKEOFF || mode == FC_MODE_LAND || mode == FC_MODE_RTL) && !st->armed)
     return MAV_RESULT_DENIED;
@@ -433,9 +437,10 @@ static void handle_vision(fc_state_t *st, const mavlink_message_t *msg) {
   mavlink_msg_vision_position_estimate_decode(msg, &v);
   float pos[3] = {v.x, v.y, v.z};
   /* stale, future or uncertain estimates are refused rather than used as fresh */
-  uint64_t stamp = v.usec ? v.usec : st->now_us;
-  uint8_t ok = all_finite_within(pos, 3, 1e4f) && stamp <= st->now_us + 100000u &&
-               stamp + 500000u >= st->now_us &&
+  /* the companion stamps in FC time (TIMESYNC): its low 32 bits are our clock */
+  fc_time_t stamp = v.usec ? (fc_time_t)v.usec : st->now_us;
+  uint8_t ok = all_finite_within(pos, 3, 1e4f) && FC_TDIFF(stamp, st->now_us) <= 100000 &&
+               FC_TDIFF(st->now_us, stamp) <= 500000 &&
                !(fc_finitef(v.covariance[0]) && v.covariance[0] > 0.25f);
   if (!ok) {
     st->counters.bad_vision++;
@@ -465,7 +470,7 @@ static void handle_timesync(fc_state_t *st, const mavlink_message_t *msg) {
   mavlink_timesync_t ts;
   mavlink_msg_timesync_decode(msg, &ts);
   if (ts.tc1 != 0) return; /* a reply to someone else's request */
-  SEND(st, timesync, (int64_t)(st->now_us * 1000u), ts.ts1);
+  SEND(st, timesync, (int64_t)now_us64(st) * 1000, ts.ts1);
 }
 
 static void handle_message(fc_state_t *st, const mavlink_message_t *msg) {
@@ -570,7 +575,7 @@ static void send_sys(fc_state_t *st) {
 }
 
 void fc_mavlink_telemetry(fc_state_t *st, const fc_inputs_t *in, float dt) {
-  uint32_t t_ms = (uint32_t)((st->now_us - st->boot_us) / 1000u);
+  uint32_t t_ms = st->boot_ms;
   if (in->imu_ok) {
     for (int i = 0; i < 3; i++) {
       st->imu_sum[i] += in->accel_m_s2[i];
@@ -583,7 +588,7 @@ void fc_mavlink_telemetry(fc_state_t *st, const fc_inputs_t *in, float dt) {
     /* the mean over the interval: what a VIO preintegrator wants at a lower rate */
     float n = (float)st->imu_n;
     float alt = st->est.baro_init ? fc_estimator_baro_alt_m(st->baro_pa) : 0.0f;
-    SEND(st, highres_imu, st->now_us, st->imu_sum[0] / n, st->imu_sum[1] / n, st->imu_sum[2] / n,
+    SEND(st, highres_imu, now_us64(st), st->imu_sum[0] / n, st->imu_sum[1] / n, st->imu_sum[2] / n,
          st->imu_sum[3] / n, st->imu_sum[4] / n, st->imu_sum[5] / n, 0, 0, 0,
          st->baro_pa / 100.0f, 0, alt, 25.0f, (uint16_t)0x1A3F, 0);
     memset(st->imu_sum, 0, sizeof(st->imu_sum));
@@ -616,7 +621,7 @@ void fc_mavlink_telemetry(fc_state_t *st, const fc_inputs_t *in, float dt) {
         volt[i] = st->battery_v;
         amp[i] = st->battery_a / 4.0f;
       }
-      SEND(st, esc_status, 0, st->now_us, rpm, volt, amp);
+      SEND(st, esc_status, 0, now_us64(st), rpm, volt, amp);
     }
   }
   if (due(st, S_SYS, 3.0f * FC_PARAM(st, SR_SYS_HZ), dt)) send_sys(st);

@@ -1,7 +1,8 @@
 /*
  * X-quad mixer in thrust space with saturation priority: roll/pitch first, then collective,
  * yaw last (PX4's "airmode off" order). Motor-loss mode solves roll, pitch and collective on
- * the three remaining rotors and leaves yaw free.
+ * the three remaining rotors and leaves yaw free (it picks the yaw torque that zeroes the lost
+ * rotor, which is the same solution).
  *
  * Geometry (FRD): rotor i at (x_i, y_i) = (+-d, +-d), d = L / sqrt(2); its thrust T_i acts
  * along -z, so tau_x = -sum y_i T_i, tau_y = sum x_i T_i, tau_z = sum s_i (km/kf) T_i with
@@ -31,14 +32,16 @@ static void delivered(fc_state_t *st, const float t[FC_MOTORS]) {
   st->torque_out[2] = tz;
 }
 
-static void mix_four(fc_state_t *st, float t[FC_MOTORS]) {
+/* lost < 0: normal four-rotor mixing. lost = k: the yaw torque is not controlled but chosen
+ * so that rotor k's share is exactly zero, which is the three-rotor solution of
+ * [sum T; tau_x; tau_y] with yaw left free. */
+static void mix(fc_state_t *st, float t[FC_MOTORS], int8_t lost) {
   const float *tau = st->torque_cmd;
   float rp[FC_MOTORS], yw[FC_MOTORS];
   float lo = 1e9f, hi = -1e9f;
   uint8_t sat = 0;
   for (int i = 0; i < FC_MOTORS; i++) {
     rp[i] = (-RY[i] * tau[0] + RX[i] * tau[1]) / (4.0f * D * D);
-    yw[i] = RS[i] * tau[2] / (4.0f * C);
     if (rp[i] < lo) lo = rp[i];
     if (rp[i] > hi) hi = rp[i];
   }
@@ -54,55 +57,30 @@ static void mix_four(fc_state_t *st, float t[FC_MOTORS]) {
   float base = st->thrust_sp_n / 4.0f;
   float b = fc_clampf(base, -lo, TMAX - hi);
   if (b != base) sat = 1;
-  /* 3. yaw gets what is left */
+  /* 3. yaw: commanded (four rotors) or whatever zeroes the lost rotor (three rotors) */
+  float yaw_share = tau[2] / (4.0f * C);
+  if (lost >= 0) yaw_share = -(b + rp[lost]) / RS[lost];
   float ky = 1.0f;
   for (int i = 0; i < FC_MOTORS; i++) {
+    yw[i] = RS[i] * yaw_share;
     float v = b + rp[i];
+    if (lost >= 0) continue;
     if (yw[i] > 0.0f && v + yw[i] > TMAX) ky = fc_clampf((TMAX - v) / yw[i], 0.0f, ky);
     if (yw[i] < 0.0f && v + yw[i] < 0.0f) ky = fc_clampf(-v / yw[i], 0.0f, ky);
   }
   if (ky < 1.0f) sat = 1;
-  for (int i = 0; i < FC_MOTORS; i++) t[i] = fc_clampf(b + rp[i] + ky * yw[i], 0.0f, TMAX);
-  st->mixer_saturated = sat;
-}
-
-/* Three rotors: solve [sum T; tau_x; tau_y] = A3 T for the rotors other than k (Cramer). */
-static void mix_three(fc_state_t *st, float t[FC_MOTORS], int k) {
-  int idx[3], n = 0;
-  for (int i = 0; i < FC_MOTORS; i++)
-    if (i != k) idx[n++] = i;
-  float a[3][3], rhs[3] = {st->thrust_sp_n, st->torque_cmd[0], st->torque_cmd[1]};
-  for (int j = 0; j < 3; j++) {
-    a[0][j] = 1.0f;
-    a[1][j] = -RY[idx[j]];
-    a[2][j] = RX[idx[j]];
-  }
-  float det = a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1]) -
-              a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0]) +
-              a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]);
-  uint8_t sat = 0;
-  for (int j = 0; j < 3; j++) {
-    float m[3][3];
-    for (int r = 0; r < 3; r++)
-      for (int c = 0; c < 3; c++) m[r][c] = (c == j) ? rhs[r] : a[r][c];
-    float dj = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) -
-               m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) +
-               m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
-    float v = dj / det;
+  for (int i = 0; i < FC_MOTORS; i++) {
+    float v = b + rp[i] + ky * yw[i];
     if (v < 0.0f || v > TMAX) sat = 1;
-    t[idx[j]] = fc_clampf(v, 0.0f, TMAX);
+    t[i] = fc_clampf(v, 0.0f, TMAX);
   }
-  t[k] = 0.0f;
+  if (lost >= 0) t[lost] = 0.0f;
   st->mixer_saturated = sat;
 }
 
 void fc_mix(fc_state_t *st) {
   float t[FC_MOTORS];
-  if (st->lost_motor >= 0 && st->mode == FC_MODE_MOTOR_LOSS) {
-    mix_three(st, t, st->lost_motor);
-  } else {
-    mix_four(st, t);
-  }
+  mix(st, t, st->mode == FC_MODE_MOTOR_LOSS ? st->lost_motor : (int8_t)-1);
   delivered(st, t);
   for (int i = 0; i < FC_MOTORS; i++) {
     st->motor_thrust_n[i] = t[i];

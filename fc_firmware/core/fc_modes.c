@@ -8,7 +8,6 @@
 #include "fc.h"
 
 #define FC_G FC_AF_GRAVITY_M_S2
-#define US(s) ((uint64_t)((s) * 1e6f))
 #define TARGET_TIMEOUT_US 500000u
 #define STICK_TIMEOUT_US 500000u
 #define LANDED_STEPS (FC_LOOP_HZ / 2)       /* 0.5 s of "landed" evidence */
@@ -24,7 +23,7 @@ static uint8_t needs_position(fc_mode_t m) {
 
 static uint8_t vision_valid(const fc_state_t *st) {
   return st->est.vision_seen &&
-         st->now_us - st->est.vision_t_us < US(FC_PARAM(st, VIS_TIMEOUT_S));
+         FC_ELAPSED(st->now_us, st->est.vision_t_us) < FC_SEC_US(FC_PARAM(st, VIS_TIMEOUT_S));
 }
 
 static float yaw_now(const fc_state_t *st) {
@@ -111,7 +110,7 @@ static void descend(fc_state_t *st, float speed) {
 static void failsafes(fc_state_t *st, const fc_inputs_t *in) {
   uint8_t prev = st->failsafe;
   uint8_t fs = st->failsafe & FC_FS_MOTOR_LOSS;
-  if (st->companion_seen && st->now_us - st->companion_hb_us > US(FC_PARAM(st, FS_HB_TIMEOUT)))
+  if (st->companion_seen && FC_ELAPSED(st->now_us, st->companion_hb_us) > FC_SEC_US(FC_PARAM(st, FS_HB_TIMEOUT)))
     fs |= FC_FS_COMPANION_LOST;
   if (st->est.vision_seen && !vision_valid(st)) fs |= FC_FS_VISION_LOST;
   if (in->battery_ok && in->battery_v > 1.0f && in->battery_v < FC_PARAM(st, BAT_LOW_V))
@@ -139,7 +138,7 @@ static void failsafes(fc_state_t *st, const fc_inputs_t *in) {
   }
   /* companion still lost after the hold time: land */
   if ((fs & FC_FS_COMPANION_LOST) && st->mode == FC_MODE_HOLD &&
-      st->now_us - st->fs_hold_us > US(FC_PARAM(st, FS_HOLD_S))) {
+      FC_ELAPSED(st->now_us, st->fs_hold_us) > FC_SEC_US(FC_PARAM(st, FS_HOLD_S))) {
     fc_set_mode(st, FC_MODE_LAND);
   }
 }
@@ -149,7 +148,7 @@ static void landed_detector(fc_state_t *st) {
   uint8_t descending = st->mode == FC_MODE_LAND || st->mode == FC_MODE_MOTOR_LOSS;
   uint8_t evidence = descending && fc_absf(st->est.vel[2]) < 0.25f &&
                      st->thrust_sp_n < 0.75f * hover &&
-                     st->now_us - st->mode_t_us > 1000000u;
+                     FC_ELAPSED(st->now_us, st->mode_t_us) > 1000000u;
   st->landed_steps = evidence ? (uint16_t)(st->landed_steps + 1) : 0;
   if (st->landed_steps > LANDED_STEPS) {
     st->landed = 1;
@@ -160,7 +159,7 @@ static void landed_detector(fc_state_t *st) {
 
 static void stick_attitude(fc_state_t *st) {
   float tilt = FC_PARAM(st, TILT_MAX_DEG) * FC_DEG2RAD;
-  uint8_t fresh = st->now_us - st->stick_t_us < STICK_TIMEOUT_US;
+  uint8_t fresh = FC_ELAPSED(st->now_us, st->stick_t_us) < STICK_TIMEOUT_US;
   float roll = fresh ? st->stick[1] * tilt : 0.0f;
   float pitch = fresh ? -st->stick[0] * tilt : 0.0f; /* stick forward = nose down */
   st->hold_yaw = fc_wrap_pi(st->hold_yaw + (fresh ? st->stick[3] : 0.0f) * 1.5f / FC_LOOP_HZ);
@@ -173,7 +172,7 @@ static void stick_attitude(fc_state_t *st) {
 static uint8_t mode_setpoints(fc_state_t *st) {
   fc_target_t *t = &st->target;
   float hover = FC_PARAM(st, MASS_KG) * FC_G;
-  uint8_t fresh_stick = st->now_us - st->stick_t_us < STICK_TIMEOUT_US;
+  uint8_t fresh_stick = FC_ELAPSED(st->now_us, st->stick_t_us) < STICK_TIMEOUT_US;
   switch ((fc_mode_t)st->mode) {
     case FC_MODE_STABILIZED:
       stick_attitude(st);
@@ -202,7 +201,7 @@ static uint8_t mode_setpoints(fc_state_t *st) {
     }
     case FC_MODE_OFFBOARD:
     case FC_MODE_MISSION:
-      if (st->now_us - t->t_us > TARGET_TIMEOUT_US) {
+      if (FC_ELAPSED(st->now_us, t->t_us) > TARGET_TIMEOUT_US) {
         /* no fresh target: hold where we are (PX4 falls back to hold too) */
         fc_set_mode(st, FC_MODE_HOLD);
         set_target_pos(st, st->hold_pos, st->hold_yaw);
@@ -271,7 +270,7 @@ void fc_modes_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
       st->q_sp = st->est.q;
       st->thrust_sp_n = 0.0f;
       memset(st->torque_cmd, 0, sizeof(st->torque_cmd));
-      if (st->now_us - st->mode_t_us > IDLE_DISARM_US && st->mode_t_us != 0) fc_arm(st, 0);
+      if (FC_ELAPSED(st->now_us, st->mode_t_us) > IDLE_DISARM_US && st->mode_t_us != 0) fc_arm(st, 0);
       return;
     }
     st->landed = 0;

@@ -66,9 +66,8 @@ void vfc_debug(const vfc_t *h, vfc_debug_t *d) {
   d->att_ok = s->est.att_ok;
   d->mixer_saturated = s->mixer_saturated;
   d->lost_motor = s->lost_motor;
-  d->vision_ok = s->est.vision_seen &&
-                 s->now_us - s->est.vision_t_us <
-                     (uint64_t)(s->params.value[FC_P_VIS_TIMEOUT_S] * 1e6f);
+  d->vision_ok = s->est.vision_seen && FC_ELAPSED(s->now_us, s->est.vision_t_us) <
+                                           FC_SEC_US(s->params.value[FC_P_VIS_TIMEOUT_S]);
   float q[4] = {s->est.q.w, s->est.q.x, s->est.q.y, s->est.q.z};
   float qs[4] = {s->q_sp.w, s->q_sp.x, s->q_sp.y, s->q_sp.z};
   memcpy(d->q, q, sizeof(q));

@@ -11,7 +11,7 @@
 
 #include "fc.h"
 
-#define VFC_ABI_VERSION 1
+#define VFC_ABI_VERSION 2
 
 typedef struct {
   fc_state_t st;
