@@ -82,45 +82,39 @@ static uint64_t now_us64(const fc_state_t *st) {
   return ((uint64_t)st->now_wraps << 32) | st->now_us;
 }
 
-/* A status block with our sequence number, for the generated *_pack_status functions. */
-static mavlink_status_t tx_status(const fc_state_t *st) {
-  mavlink_status_t s;
-  memset(&s, 0, sizeof(s));
-  s.current_tx_seq = st->tx_seq;
-  return s;
-}
-
-static void emit(fc_state_t *st, mavlink_status_t *s, mavlink_message_t *m) {
-  uint16_t frame = (uint16_t)(MAVLINK_CORE_HEADER_LEN + 1u + m->len + MAVLINK_NUM_CHECKSUM_BYTES);
-  st->tx_seq = s->current_tx_seq;
-  if (ring_free(&st->tx) < frame) {
+/* Frame a payload struct straight into the TX ring. With MAVLink's aligned fields on a
+ * little-endian CPU the generated mavlink_<msg>_t struct is the wire layout (the generated
+ * pack functions memcpy it too), so no mavlink_message_t is needed to send: header, payload
+ * with MAVLink 2's trailing zeros trimmed, X.25 CRC over header + payload + CRC_EXTRA. */
+static void send_payload(fc_state_t *st, uint32_t msgid, uint8_t crc_extra, const void *payload,
+                         uint8_t len) {
+  const uint8_t *p = (const uint8_t *)payload;
+  while (len > 1 && p[len - 1] == 0) len--;
+  if (ring_free(&st->tx) < (uint16_t)(MAVLINK_NUM_NON_PAYLOAD_BYTES + len)) {
     st->counters.tx_overflow++;
     return;
   }
-  fc_tx_ring_t *r = &st->tx;
-  ring_put(r, MAVLINK_STX);
-  ring_put(r, m->len);
-  ring_put(r, m->incompat_flags);
-  ring_put(r, m->compat_flags);
-  ring_put(r, m->seq);
-  ring_put(r, m->sysid);
-  ring_put(r, m->compid);
-  ring_put(r, (uint8_t)(m->msgid & 0xFF));
-  ring_put(r, (uint8_t)((m->msgid >> 8) & 0xFF));
-  ring_put(r, (uint8_t)((m->msgid >> 16) & 0xFF));
-  const uint8_t *p = (const uint8_t *)_MAV_PAYLOAD(m);
-  for (uint8_t i = 0; i < m->len; i++) ring_put(r, p[i]);
-  ring_put(r, (uint8_t)(m->checksum & 0xFF));
-  ring_put(r, (uint8_t)(m->checksum >> 8));
+  uint8_t hdr[MAVLINK_CORE_HEADER_LEN] = {len, 0, 0, st->tx_seq++, sysid(st), FC_COMP_ID,
+                                          (uint8_t)msgid, (uint8_t)(msgid >> 8),
+                                          (uint8_t)(msgid >> 16)};
+  uint16_t crc = X25_INIT_CRC;
+  ring_put(&st->tx, MAVLINK_STX);
+  for (uint8_t i = 0; i < sizeof(hdr); i++) {
+    ring_put(&st->tx, hdr[i]);
+    crc_accumulate(hdr[i], &crc);
+  }
+  for (uint8_t i = 0; i < len; i++) {
+    ring_put(&st->tx, p[i]);
+    crc_accumulate(p[i], &crc);
+  }
+  crc_accumulate(crc_extra, &crc);
+  ring_put(&st->tx, (uint8_t)(crc & 0xFF));
+  ring_put(&st->tx, (uint8_t)(crc >> 8));
 }
 
-#define SEND(st, name, ...)                                                              \
-  do {                                                                                   \
-    mavlink_message_t m_;                                                                \
-    mavlink_status_t s_ = tx_status(st);                                                 \
-    mavlink_msg_##name##_pack_status(sysid(st), FC_COMP_ID, &s_, &m_, __VA_ARGS__);      \
-    emit(st, &s_, &m_);                                                                  \
-  } while (0)
+#define SEND(st, NAME, ptr)                                                     \
+  send_payload(st, MAVLINK_MSG_ID_##NAME, MAVLINK_MSG_ID_##NAME##_CRC, ptr, \
+               MAVLINK_MSG_ID_##NAME##_LEN)
 
 void fc_statustext(fc_state_t *st, uint8_t severity, uint8_t text_id) {
   if (text_id == FC_TEXT_NONE || text_id >= FC_TEXT_COUNT) return;
@@ -135,8 +129,11 @@ void fc_statustext(fc_state_t *st, uint8_t severity, uint8_t text_id) {
     text[i] = (char)FC_ROM_BYTE(&src[i]);
     if (text[i] == '\0') break;
   }
-  for (; i < TEXT_MAX; i++) text[i] = '\0';
-  SEND(st, statustext, severity, text, 0, 0);
+  mavlink_statustext_t m;
+  memset(&m, 0, sizeof(m));
+  m.severity = severity;
+  memcpy(m.text, text, i < TEXT_MAX ? i : TEXT_MAX);
+  SEND(st, STATUSTEXT, &m);
 }
 
 /* ---- modes on the wire (PX4 encoding) ---- */
@@ -205,8 +202,13 @@ static uint8_t request_mode(fc_state_t *st, int mode) {
 static void send_param(fc_state_t *st, int index) {
   char name[17];
   fc_params_name(index, name);
-  uint8_t type = fc_params_type(index) == FC_PT_INT ? MAV_PARAM_TYPE_INT32 : MAV_PARAM_TYPE_REAL32;
-  SEND(st, param_value, name, st->params.value[index], type, FC_PARAM_COUNT, (uint16_t)index);
+  mavlink_param_value_t m;
+  m.param_value = st->params.value[index];
+  m.param_count = FC_PARAM_COUNT;
+  m.param_index = (uint16_t)index;
+  memcpy(m.param_id, name, 16);
+  m.param_type = fc_params_type(index) == FC_PT_INT ? MAV_PARAM_TYPE_INT32 : MAV_PARAM_TYPE_REAL32;
+  SEND(st, PARAM_VALUE, &m);
 }
 
 static void handle_param_set(fc_state_t *st, const mavlink_message_t *msg) {
@@ -268,13 +270,14 @@ static uint8_t stream_param_for(float msg_id) {
 }
 
 static void send_autopilot_version(fc_state_t *st) {
-  uint64_t caps = MAV_PROTOCOL_CAPABILITY_MAVLINK2 | MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST |
-                  MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED |
-                  MAV_PROTOCOL_CAPABILITY_COMMAND_INT | MAV_PROTOCOL_CAPABILITY_MISSION_INT;
-  uint8_t zero8[8] = {0};
-  uint8_t uid2[18] = {0};
-  SEND(st, autopilot_version, caps, 0x00010000u /* 0.1.0 */, 0, 0, 0, zero8, zero8, zero8, 0, 0,
-       0x5645u, uid2);
+  mavlink_autopilot_version_t m;
+  memset(&m, 0, sizeof(m));
+  m.capabilities = MAV_PROTOCOL_CAPABILITY_MAVLINK2 | MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST |
+                   MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED |
+                   MAV_PROTOCOL_CAPABILITY_COMMAND_INT | MAV_PROTOCOL_CAPABILITY_MISSION_INT;
+  m.flight_sw_version = 0x00010000u; /* 0.1.0 */
+  m.product_id = 0x5645u;            /* "VE" */
+  SEND(st, AUTOPILOT_VERSION, &m);
 }
 
 static uint8_t do_command(fc_state_t *st, uint16_t cmd, const float p[7]) {
@@ -358,7 +361,13 @@ static uint8_t do_command(fc_state_t *st, uint16_t cmd, const float p[7]) {
 
 static void ack(fc_state_t *st, uint16_t cmd, uint8_t result, const mavlink_message_t *from) {
   if (result != MAV_RESULT_ACCEPTED) st->counters.cmd_refused++;
-  SEND(st, command_ack, cmd, result, 0, 0, from->sysid, from->compid);
+  mavlink_command_ack_t m;
+  memset(&m, 0, sizeof(m));
+  m.command = cmd;
+  m.result = result;
+  m.target_system = from->sysid;
+  m.target_component = from->compid;
+  SEND(st, COMMAND_ACK, &m);
 }
 
 static uint8_t for_us(const fc_state_t *st, uint8_t target_system, uint8_t target_component) {
@@ -470,7 +479,8 @@ static void handle_timesync(fc_state_t *st, const mavlink_message_t *msg) {
   mavlink_timesync_t ts;
   mavlink_msg_timesync_decode(msg, &ts);
   if (ts.tc1 != 0) return; /* a reply to someone else's request */
-  SEND(st, timesync, (int64_t)now_us64(st) * 1000, ts.ts1);
+  ts.tc1 = (int64_t)now_us64(st) * 1000;
+  SEND(st, TIMESYNC, &ts);
 }
 
 static void handle_message(fc_state_t *st, const mavlink_message_t *msg) {
@@ -537,13 +547,26 @@ static void send_heartbeat(fc_state_t *st) {
   if (st->failsafe & (FC_FS_COMPANION_LOST | FC_FS_VISION_LOST | FC_FS_BATTERY_LOW))
     status = st->armed ? MAV_STATE_CRITICAL : status;
   if (st->mode == FC_MODE_MOTOR_LOSS) status = MAV_STATE_EMERGENCY;
-  SEND(st, heartbeat, MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, base, custom_mode(st), status);
+  mavlink_heartbeat_t m;
+  m.custom_mode = custom_mode(st);
+  m.type = MAV_TYPE_QUADROTOR;
+  m.autopilot = MAV_AUTOPILOT_PX4;
+  m.base_mode = base;
+  m.system_status = status;
+  m.mavlink_version = 3;
+  SEND(st, HEARTBEAT, &m);
 }
 
 static void send_sys(fc_state_t *st) {
   uint8_t phase = st->sys_msg_phase++ % 3u;
   uint16_t mv = (uint16_t)fc_clampf(st->battery_v * 1000.0f, 0, 65000);
   int16_t ca = (int16_t)fc_clampf(st->battery_a * 100.0f, -1, 32000);
+  union {
+    mavlink_sys_status_t sys;
+    mavlink_battery_status_t bat;
+    mavlink_extended_sys_state_t ext;
+  } m;
+  memset(&m, 0, sizeof(m));
   if (phase == 0) {
     uint32_t sensors = MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV_SYS_STATUS_SENSOR_3D_ACCEL |
                        MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS |
@@ -554,23 +577,37 @@ static void send_sys(fc_state_t *st) {
     if (!vision_fresh(st)) healthy &= ~(uint32_t)MAV_SYS_STATUS_SENSOR_VISION_POSITION;
     if (st->failsafe & FC_FS_BATTERY_LOW) healthy &= ~(uint32_t)MAV_SYS_STATUS_SENSOR_BATTERY;
     if (st->lost_motor >= 0) healthy &= ~(uint32_t)MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
-    uint16_t errs = (uint16_t)(st->counters.rx_errors > 65535u ? 65535u : st->counters.rx_errors);
-    int8_t remaining = (int8_t)fc_clampf((st->battery_v / 3.0f - 3.5f) / 0.7f * 100.0f, 0, 100);
-    SEND(st, sys_status, sensors, sensors, healthy, 0, mv, ca, remaining, 0, errs, 0, 0, 0, 0,
-         0, 0, 0);
+    m.sys.onboard_control_sensors_present = sensors;
+    m.sys.onboard_control_sensors_enabled = sensors;
+    m.sys.onboard_control_sensors_health = healthy;
+    m.sys.voltage_battery = mv;
+    m.sys.current_battery = ca;
+    m.sys.battery_remaining =
+        (int8_t)fc_clampf((st->battery_v / 3.0f - 3.5f) / 0.7f * 100.0f, 0, 100);
+    m.sys.errors_comm =
+        (uint16_t)(st->counters.rx_errors > 65535u ? 65535u : st->counters.rx_errors);
+    SEND(st, SYS_STATUS, &m.sys);
   } else if (phase == 1) {
-    uint16_t cells[10] = {mv, UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX,
-                          UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX, UINT16_MAX};
-    uint16_t ext[4] = {0, 0, 0, 0};
-    SEND(st, battery_status, 0, MAV_BATTERY_FUNCTION_ALL, MAV_BATTERY_TYPE_LIPO, INT16_MAX, cells,
-         ca, -1, -1, -1, 0, MAV_BATTERY_CHARGE_STATE_OK, ext, 0, 0);
+    m.bat.voltages[0] = mv;
+    for (uint8_t i = 1; i < 10; i++) m.bat.voltages[i] = UINT16_MAX;
+    m.bat.current_battery = ca;
+    m.bat.temperature = INT16_MAX;
+    m.bat.current_consumed = -1;
+    m.bat.energy_consumed = -1;
+    m.bat.battery_remaining = -1;
+    m.bat.battery_function = MAV_BATTERY_FUNCTION_ALL;
+    m.bat.type = MAV_BATTERY_TYPE_LIPO;
+    m.bat.charge_state = MAV_BATTERY_CHARGE_STATE_OK;
+    SEND(st, BATTERY_STATUS, &m.bat);
   } else {
-    uint8_t landed = !st->armed || st->landed ? MAV_LANDED_STATE_ON_GROUND
-                     : (st->mode == FC_MODE_TAKEOFF ? MAV_LANDED_STATE_TAKEOFF
-                        : ((st->mode == FC_MODE_LAND || st->mode == FC_MODE_MOTOR_LOSS)
-                               ? MAV_LANDED_STATE_LANDING
-                               : MAV_LANDED_STATE_IN_AIR));
-    SEND(st, extended_sys_state, MAV_VTOL_STATE_MC, landed);
+    uint8_t landed = MAV_LANDED_STATE_IN_AIR;
+    if (!st->armed || st->landed) landed = MAV_LANDED_STATE_ON_GROUND;
+    else if (st->mode == FC_MODE_TAKEOFF) landed = MAV_LANDED_STATE_TAKEOFF;
+    else if (st->mode == FC_MODE_LAND || st->mode == FC_MODE_MOTOR_LOSS)
+      landed = MAV_LANDED_STATE_LANDING;
+    m.ext.vtol_state = MAV_VTOL_STATE_MC;
+    m.ext.landed_state = landed;
+    SEND(st, EXTENDED_SYS_STATE, &m.ext);
   }
 }
 
@@ -584,44 +621,63 @@ void fc_mavlink_telemetry(fc_state_t *st, const fc_inputs_t *in, float dt) {
     st->imu_n++;
   }
   if (due(st, S_HB, 1.0f, dt)) send_heartbeat(st);
+  union {
+    mavlink_highres_imu_t imu;
+    mavlink_attitude_t att;
+    mavlink_attitude_quaternion_t attq;
+    mavlink_local_position_ned_t pos;
+    mavlink_servo_output_raw_t servo;
+    mavlink_esc_status_t esc;
+  } m;
   if (due(st, S_IMU, FC_PARAM(st, SR_IMU_HZ), dt) && st->imu_n) {
     /* the mean over the interval: what a VIO preintegrator wants at a lower rate */
-    float n = (float)st->imu_n;
-    float alt = st->est.baro_init ? fc_estimator_baro_alt_m(st->baro_pa) : 0.0f;
-    SEND(st, highres_imu, now_us64(st), st->imu_sum[0] / n, st->imu_sum[1] / n, st->imu_sum[2] / n,
-         st->imu_sum[3] / n, st->imu_sum[4] / n, st->imu_sum[5] / n, 0, 0, 0,
-         st->baro_pa / 100.0f, 0, alt, 25.0f, (uint16_t)0x1A3F, 0);
+    memset(&m, 0, sizeof(m));
+    float inv_n = 1.0f / (float)st->imu_n;
+    float *dst = &m.imu.xacc; /* xacc..zgyro are six consecutive floats on the wire */
+    for (uint8_t i = 0; i < 6; i++) dst[i] = st->imu_sum[i] * inv_n;
+    m.imu.time_usec = now_us64(st);
+    m.imu.abs_pressure = st->baro_pa * 0.01f;
+    m.imu.pressure_alt = st->est.baro_init ? fc_estimator_baro_alt_m(st->baro_pa) : 0.0f;
+    m.imu.temperature = 25.0f;
+    m.imu.fields_updated = 0x1A3Fu;
+    SEND(st, HIGHRES_IMU, &m.imu);
     memset(st->imu_sum, 0, sizeof(st->imu_sum));
     st->imu_n = 0;
   }
   if (due(st, S_ATT, FC_PARAM(st, SR_ATT_HZ), dt)) {
-    float r, p, y;
-    fc_quat_to_euler(st->est.q, &r, &p, &y);
     const float *w = st->est.rate_rad_s;
-    SEND(st, attitude, t_ms, r, p, y, w[0], w[1], w[2]);
-    float q[4] = {st->est.q.w, st->est.q.x, st->est.q.y, st->est.q.z};
-    float rep[4] = {0, 0, 0, 0};
-    SEND(st, attitude_quaternion, t_ms, q[0], q[1], q[2], q[3], w[0], w[1], w[2], rep);
+    m.att.time_boot_ms = t_ms;
+    fc_quat_to_euler(st->est.q, &m.att.roll, &m.att.pitch, &m.att.yaw);
+    memcpy(&m.att.rollspeed, w, 3 * sizeof(float));
+    SEND(st, ATTITUDE, &m.att);
+    memset(&m, 0, sizeof(m));
+    m.attq.time_boot_ms = t_ms;
+    memcpy(&m.attq.q1, &st->est.q, 4 * sizeof(float));
+    memcpy(&m.attq.rollspeed, w, 3 * sizeof(float));
+    SEND(st, ATTITUDE_QUATERNION, &m.attq);
   }
   if (due(st, S_POS, FC_PARAM(st, SR_POS_HZ), dt)) {
-    const float *p = st->est.pos, *v = st->est.vel;
-    SEND(st, local_position_ned, t_ms, p[0], p[1], p[2], v[0], v[1], v[2]);
+    m.pos.time_boot_ms = t_ms;
+    memcpy(&m.pos.x, st->est.pos, 3 * sizeof(float));
+    memcpy(&m.pos.vx, st->est.vel, 3 * sizeof(float));
+    SEND(st, LOCAL_POSITION_NED, &m.pos);
   }
   if (due(st, S_MOT, FC_PARAM(st, SR_MOT_HZ), dt)) {
-    uint16_t pwm[FC_MOTORS];
-    for (int i = 0; i < FC_MOTORS; i++)
+    memset(&m, 0, sizeof(m));
+    m.servo.time_usec = (uint32_t)st->now_us;
+    uint16_t *pwm = &m.servo.servo1_raw; /* servo1..servo8 are consecutive on the wire */
+    for (uint8_t i = 0; i < FC_MOTORS; i++)
       pwm[i] = st->armed ? (uint16_t)(1000.0f + 1000.0f * st->motor_u[i]) : 1000u;
-    SEND(st, servo_output_raw, (uint32_t)st->now_us, 0, pwm[0], pwm[1], pwm[2], pwm[3], 0, 0, 0, 0,
-         0, 0, 0, 0, 0, 0, 0, 0);
+    SEND(st, SERVO_OUTPUT_RAW, &m.servo);
     if (st->esc_rpm_ok) {
-      int32_t rpm[4];
-      float volt[4], amp[4];
-      for (int i = 0; i < FC_MOTORS; i++) {
-        rpm[i] = (int32_t)st->esc_rpm[i];
-        volt[i] = st->battery_v;
-        amp[i] = st->battery_a / 4.0f;
+      memset(&m, 0, sizeof(m));
+      m.esc.time_usec = now_us64(st);
+      for (uint8_t i = 0; i < FC_MOTORS; i++) {
+        m.esc.rpm[i] = (int32_t)st->esc_rpm[i];
+        m.esc.voltage[i] = st->battery_v;
+        m.esc.current[i] = st->battery_a * 0.25f;
       }
-      SEND(st, esc_status, 0, now_us64(st), rpm, volt, amp);
+      SEND(st, ESC_STATUS, &m.esc);
     }
   }
   if (due(st, S_SYS, 3.0f * FC_PARAM(st, SR_SYS_HZ), dt)) send_sys(st);
