@@ -13,16 +13,19 @@ HOST_LIB := $(BUILD)/host/libvegfc.so
 
 AVR_CC := avr-gcc
 AVR_MCU := atmega328p
-AVR_CFLAGS := $(CFLAGS_COMMON) -mmcu=$(AVR_MCU) -DF_CPU=16000000UL -Os -flto \
-  -ffunction-sections -fdata-sections -include hal/avr/fc_platform_avr.h -Wno-double-promotion
-AVR_LDFLAGS := -mmcu=$(AVR_MCU) -Wl,--gc-sections -flto -Os
+# -fno-inline and -mcall-prologues: every float operation is a library call on the AVR, so
+# inlined copies cost flash and buy little time (measured: -4 KB against plain -Os -flto).
+AVR_OPT := -Os -flto -mcall-prologues -fno-inline -ffunction-sections -fdata-sections
+AVR_CFLAGS := $(CFLAGS_COMMON) -DF_CPU=16000000UL $(AVR_OPT) \
+  -include hal/avr/fc_platform_avr.h -Wno-double-promotion -Ihal/avr
+AVR_LDFLAGS := -Wl,--gc-sections -Wl,--relax
 AVR_SRC := $(CORE_SRC) $(wildcard hal/avr/*.c)
 AVR_ELF := $(BUILD)/avr/veg_fc.elf
 AVR_HEX := $(BUILD)/avr/veg_fc.hex
 FLASH_LIMIT := 30720
 RAM_LIMIT := 1536
 
-.PHONY: all host test avr size fuzz clean check-generated
+.PHONY: all host test avr size cycles fuzz clean check-generated
 all: host test
 
 check-generated:
@@ -53,14 +56,33 @@ fuzz: check-generated $(FUZZ_BIN)
 	@mkdir -p $(BUILD)/fuzz/corpus
 	$(FUZZ_BIN) -max_total_time=$(FUZZ_SECONDS) -seed=1 -max_len=2048 $(BUILD)/fuzz/corpus
 
+# The ELF is linked even when it overflows the chip (--noinhibit-exec) so that the size
+# check can say by how much; the check then fails the build.
 avr: check-generated $(AVR_HEX)
 $(AVR_ELF): $(AVR_SRC) $(wildcard core/*.h) $(wildcard hal/avr/*.h) $(GEN)/gains.h
 	@mkdir -p $(dir $@)
-	$(AVR_CC) $(AVR_CFLAGS) -Ihal/avr $(AVR_LDFLAGS) -o $@ $(AVR_SRC) -lm
+	@$(AVR_CC) -mmcu=$(AVR_MCU) $(AVR_CFLAGS) $(AVR_LDFLAGS) -Wl,--noinhibit-exec -o $@.tmp $(AVR_SRC) -lm 2>$@.log || { cat $@.log; exit 1; }
+	@python3 tools/avr_size.py $@.tmp $(FLASH_LIMIT) $(RAM_LIMIT)
+	@mv $@.tmp $@
 $(AVR_HEX): $(AVR_ELF)
 	avr-objcopy -O ihex -R .eeprom $< $@
 size: avr
-	@python3 tools/avr_size.py $(AVR_ELF) $(FLASH_LIMIT) $(RAM_LIMIT)
+
+# Cycle counts of the real control step, run in simavr. The bench firmware (hal/avr/bench/)
+# feeds synthetic sensor samples to fc_step in flight and marks each step on a port pin;
+# the harness counts simulated cycles between marks. Built for the ATmega1284P (same AVR8
+# core and instruction timings as the 328P, more flash) while the 328P build is over size.
+CYCLES_MCU ?= atmega1284p
+CYCLES_ELF := $(BUILD)/avr/veg_fc_bench_$(CYCLES_MCU).elf
+CYCLES_HARNESS := $(BUILD)/avr/cycles_harness
+$(CYCLES_ELF): $(CORE_SRC) hal/avr/bench/bench_main.c $(wildcard core/*.h) $(GEN)/gains.h
+	@mkdir -p $(dir $@)
+	$(AVR_CC) -mmcu=$(CYCLES_MCU) $(AVR_CFLAGS) $(AVR_LDFLAGS) -o $@ $(CORE_SRC) hal/avr/bench/bench_main.c -lm
+$(CYCLES_HARNESS): hal/avr/bench/cycles_harness.c
+	@mkdir -p $(dir $@)
+	$(HOST_CC) -std=gnu99 -O2 -Wall -Wextra -Werror -I/usr/include/simavr -o $@ $< -lsimavr -lelf -lm
+cycles: check-generated $(CYCLES_ELF) $(CYCLES_HARNESS)
+	$(CYCLES_HARNESS) $(CYCLES_ELF) $(CYCLES_MCU)
 
 clean:
 	rm -rf $(BUILD)

@@ -18,7 +18,7 @@ void fc_init(fc_state_t *st, const fc_params_t *params_or_null) {
   st->q_sp.w = 1.0f;
   st->param_send_index = FC_PARAM_COUNT;
   /* stagger the telemetry streams so that they do not all fall on the same step */
-  for (int i = 0; i < 6; i++) st->sched_s[i] = 0.0013f * (float)i;
+  for (int i = 0; i < 6; i++) st->sched_s[i] = 0.13f * (float)i; /* in periods */
 }
 
 /* Move the clock forward (never back), counting 32-bit wraps for the 64-bit stamps. */

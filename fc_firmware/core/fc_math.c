@@ -1,6 +1,15 @@
 /* Quaternion helpers (see fc_util.h). */
 #include "fc_util.h"
 
+float fc_clampf(float v, float lo, float hi) { return v < lo ? lo : (v > hi ? hi : v); }
+float fc_absf(float v) { return v < 0 ? -v : v; }
+int fc_finitef(float v) { return (v - v) == 0.0f; }
+float fc_wrap_pi(float a) {
+  while (a > FC_PI) a -= 2.0f * FC_PI;
+  while (a < -FC_PI) a += 2.0f * FC_PI;
+  return a;
+}
+
 fc_quat_t fc_quat_mul(fc_quat_t a, fc_quat_t b) {
   fc_quat_t r;
   r.w = a.w * b.w - a.x * b.x - a.y * b.y - a.z * b.z;

@@ -21,7 +21,7 @@
 #define RX_ENTRY(NAME, flags, ts, tc) \
   {MAVLINK_MSG_ID_##NAME, MAVLINK_MSG_ID_##NAME##_CRC, MAVLINK_MSG_ID_##NAME##_MIN_LEN, \
    MAVLINK_MSG_ID_##NAME##_LEN, flags, ts, tc}
-static const mavlink_msg_entry_t RX_ENTRIES[] = {
+static const mavlink_msg_entry_t RX_ENTRIES[] FC_ROM = {
     RX_ENTRY(HEARTBEAT, 0, 0, 0),
     RX_ENTRY(SET_MODE, 1, 4, 0),
     RX_ENTRY(PARAM_REQUEST_READ, 3, 2, 3),
@@ -36,9 +36,18 @@ static const mavlink_msg_entry_t RX_ENTRIES[] = {
 };
 
 const mavlink_msg_entry_t *mavlink_get_msg_entry(uint32_t msgid) {
+#ifdef FC_ROM_PTR
+  /* the table is in flash: copy the match out (constant data, not flight state) */
+  static mavlink_msg_entry_t found;
+  for (uint8_t i = 0; i < sizeof(RX_ENTRIES) / sizeof(RX_ENTRIES[0]); i++) {
+    memcpy_P(&found, &RX_ENTRIES[i], sizeof(found));
+    if (found.msgid == msgid) return &found;
+  }
+#else
   for (uint8_t i = 0; i < sizeof(RX_ENTRIES) / sizeof(RX_ENTRIES[0]); i++) {
     if (RX_ENTRIES[i].msgid == msgid) return &RX_ENTRIES[i];
   }
+#endif
   return 0;
 }
 
@@ -528,11 +537,11 @@ enum { S_IMU, S_ATT, S_POS, S_MOT, S_SYS, S_HB, S_COUNT };
 
 static uint8_t due(fc_state_t *st, uint8_t s, float hz, float dt) {
   if (!(hz > 0.0f)) return 0;
-  float period = 1.0f / hz;
-  st->sched_s[s] += dt;
-  if (st->sched_s[s] < period) return 0;
-  st->sched_s[s] -= period;
-  if (st->sched_s[s] > period) st->sched_s[s] = 0.0f; /* fell behind: do not burst */
+  /* sched counts periods (dt * hz per step): a multiply instead of a division */
+  st->sched_s[s] += dt * hz;
+  if (st->sched_s[s] < 1.0f) return 0;
+  st->sched_s[s] -= 1.0f;
+  if (st->sched_s[s] > 1.0f) st->sched_s[s] = 0.0f; /* fell behind: do not burst */
   return 1;
 }
 

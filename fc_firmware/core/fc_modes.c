@@ -9,6 +9,7 @@
 
 #define FC_G FC_AF_GRAVITY_M_S2
 #define TARGET_TIMEOUT_US 500000u
+#define POS_DECIMATION 5 /* 250 Hz / 5 = 50 Hz */
 #define STICK_TIMEOUT_US 500000u
 #define LANDED_STEPS (FC_LOOP_HZ / 2)       /* 0.5 s of "landed" evidence */
 #define IDLE_DISARM_US 10000000u            /* armed on the ground, idle: disarm after 10 s */
@@ -275,7 +276,9 @@ void fc_modes_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
     }
     st->landed = 0;
   }
-  if (pos_loop) fc_position_control(st, dt);
+  /* the position loop runs at 50 Hz (PX4's rate for it); the attitude loop every step */
+  if (pos_loop && st->ctl.pos_div == 0) fc_position_control(st, dt * POS_DECIMATION);
+  if (++st->ctl.pos_div >= POS_DECIMATION) st->ctl.pos_div = 0;
   fc_attitude_control(st, dt);
   landed_detector(st);
 }

@@ -87,6 +87,22 @@ int fc_params_set(fc_params_t *p, int index, float value) {
   return 0;
 }
 
+uint8_t fc_params_blob_byte(const fc_params_t *p, uint16_t i) {
+  uint16_t n = FC_PARAM_COUNT;
+  if (i == 0) return (uint8_t)(FC_PARAM_STORE_MAGIC & 0xFF);
+  if (i == 1) return (uint8_t)(FC_PARAM_STORE_MAGIC >> 8);
+  if (i == 2) return (uint8_t)(n & 0xFF);
+  if (i == 3) return (uint8_t)(n >> 8);
+  if (i < FC_PARAM_STORE_BYTES - 2u) return ((const uint8_t *)p->value)[i - 4u];
+  uint16_t crc = 0xFFFF; /* CRC-16/X.25 over bytes 0 .. end-2, as fc_crc16_x25 */
+  for (uint16_t k = 0; k < FC_PARAM_STORE_BYTES - 2u; k++) {
+    uint8_t t = (uint8_t)(fc_params_blob_byte(p, k) ^ (uint8_t)(crc & 0xFF));
+    t ^= (uint8_t)(t << 4);
+    crc = (uint16_t)((crc >> 8) ^ ((uint16_t)t << 8) ^ ((uint16_t)t << 3) ^ (t >> 4));
+  }
+  return i == FC_PARAM_STORE_BYTES - 2u ? (uint8_t)(crc & 0xFF) : (uint8_t)(crc >> 8);
+}
+
 void fc_params_serialize(const fc_params_t *p, uint8_t out[FC_PARAM_STORE_BYTES]) {
   uint16_t n = FC_PARAM_COUNT;
   out[0] = (uint8_t)(FC_PARAM_STORE_MAGIC & 0xFF);

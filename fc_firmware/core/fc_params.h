@@ -99,6 +99,8 @@ float fc_params_max(int index);
 /* 0 on success; -1 unknown index; -2 out of range, NaN/inf or not whole for INT. */
 int fc_params_set(fc_params_t *p, int index, float value);
 void fc_params_serialize(const fc_params_t *p, uint8_t out[FC_PARAM_STORE_BYTES]);
+/* Byte i of the serialised blob, computed without a buffer (for RAM-starved writers). */
+uint8_t fc_params_blob_byte(const fc_params_t *p, uint16_t i);
 /* 0 if the blob was valid and loaded; otherwise p is left at defaults and -1 returned.
  * Values out of the current ranges are reset to defaults (a table from another version). */
 int fc_params_deserialize(fc_params_t *p, const uint8_t in[FC_PARAM_STORE_BYTES]);

@@ -8,15 +8,13 @@
 #define FC_PI 3.14159265f
 #define FC_DEG2RAD (FC_PI / 180.0f)
 
-static inline float fc_clampf(float v, float lo, float hi) { return v < lo ? lo : (v > hi ? hi : v); }
-static inline float fc_absf(float v) { return v < 0 ? -v : v; }
+/* Out of line (fc_math.c): on the AVR every float operation is a library call, and each
+ * inlined copy of even a tiny helper costs flash. */
+float fc_clampf(float v, float lo, float hi);
+float fc_absf(float v);
 /* NaN and +-inf fail (x - x is NaN for both); avoids relying on isfinite() on AVR. */
-static inline int fc_finitef(float v) { return (v - v) == 0.0f; }
-static inline float fc_wrap_pi(float a) {
-  while (a > FC_PI) a -= 2.0f * FC_PI;
-  while (a < -FC_PI) a += 2.0f * FC_PI;
-  return a;
-}
+int fc_finitef(float v);
+float fc_wrap_pi(float a);
 
 /* CRC-16/MCRF4XX as MAVLink uses (X.25 polynomial), for the parameter store. */
 static inline uint16_t fc_crc16_x25(const uint8_t *buf, uint16_t n) {

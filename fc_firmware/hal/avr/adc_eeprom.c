@@ -8,8 +8,9 @@
 #define VREF 5.0f
 #define EE_ADDR ((uint8_t *)0)
 
-/* EEPROM writer state: the blob being written and how far it got (HAL-private). */
-static uint8_t ee_blob[FC_PARAM_STORE_BYTES];
+/* EEPROM writer state (HAL-private): a snapshot would cost 200 B of the 2 KB of RAM, so the
+ * blob is serialised again for each byte written; a change meanwhile restarts the write. */
+static const fc_params_t *ee_src;
 static uint16_t ee_next = FC_PARAM_STORE_BYTES;
 
 void hal_adc_init(void) {
@@ -27,19 +28,20 @@ float hal_battery_volts(void) {
 }
 
 int8_t hal_params_load(fc_params_t *p) {
-  eeprom_read_block(ee_blob, EE_ADDR, FC_PARAM_STORE_BYTES);
-  return fc_params_deserialize(p, ee_blob) == 0 ? 0 : -1;
+  uint8_t blob[FC_PARAM_STORE_BYTES]; /* on the stack, once, before the loop starts */
+  eeprom_read_block(blob, EE_ADDR, FC_PARAM_STORE_BYTES);
+  return fc_params_deserialize(p, blob) == 0 ? 0 : -1;
 }
 
 void hal_params_queue_save(const fc_params_t *p) {
-  fc_params_serialize(p, ee_blob);
+  ee_src = p;
   ee_next = 0;
 }
 
 /* One byte per loop: a byte write takes 3.4 ms, under the 4 ms loop, so the loop never
  * waits on the EEPROM (eeprom_update_byte skips bytes that are already equal). */
 void hal_params_service(void) {
-  if (ee_next >= FC_PARAM_STORE_BYTES || !eeprom_is_ready()) return;
-  eeprom_update_byte(EE_ADDR + ee_next, ee_blob[ee_next]);
+  if (ee_next >= FC_PARAM_STORE_BYTES || !ee_src || !eeprom_is_ready()) return;
+  eeprom_update_byte(EE_ADDR + ee_next, fc_params_blob_byte(ee_src, ee_next));
   ee_next++;
 }

@@ -9,6 +9,6 @@
 #define FC_ROM_BYTE(p) pgm_read_byte(p)
 #define FC_ROM_PTR(p) pgm_read_word(p)
 /* 2 KB of RAM: the outgoing UART ring holds one telemetry burst (a few frames). */
-#define FC_TX_RING_SIZE 192u
+#define FC_TX_RING_SIZE 160u
 
 #endif

@@ -4,7 +4,7 @@
 
 #include "avr_hal.h"
 
-#define RX_SIZE 128u /* power of two */
+#define RX_SIZE 64u /* power of two; the loop drains it every pass (inbound ~3 kB/s) */
 
 /* ISR-shared state: the receive ring and a pointer to the core's TX ring. These are the
  * HAL's only globals; the flight state itself lives in the one fc_state_t. */
