@@ -77,7 +77,8 @@ CYCLES_ELF := $(BUILD)/avr/veg_fc_bench_$(CYCLES_MCU).elf
 CYCLES_HARNESS := $(BUILD)/avr/cycles_harness
 $(CYCLES_ELF): $(CORE_SRC) hal/avr/bench/bench_main.c $(wildcard core/*.h) $(GEN)/gains.h
 	@mkdir -p $(dir $@)
-	$(AVR_CC) -mmcu=$(CYCLES_MCU) $(AVR_CFLAGS) $(AVR_LDFLAGS) -o $@ $(CORE_SRC) hal/avr/bench/bench_main.c -lm
+	$(AVR_CC) -mmcu=$(CYCLES_MCU) $(AVR_CFLAGS) '-DFC_PROFILE_MARK(n)=(*(volatile uint8_t *)0x3E = (n))' \
+	  $(AVR_LDFLAGS) -o $@ $(CORE_SRC) hal/avr/bench/bench_main.c -lm
 $(CYCLES_HARNESS): hal/avr/bench/cycles_harness.c
 	@mkdir -p $(dir $@)
 	$(HOST_CC) -std=gnu99 -O2 -Wall -Wextra -Werror -I/usr/include/simavr -o $@ $< -lsimavr -lelf -lm

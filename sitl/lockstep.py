@@ -27,7 +27,7 @@ from sitl.rotors import Rotors
 from sitl.sensors import Baro, Battery, Imu
 
 PHYSICS_HZ = 1000
-FW_HZ = 250
+FW_HZ = 100  # the firmware's FC_LOOP_HZ
 BARO_HZ = 50
 MOTOR_EFFICIENCY = 0.7  # electrical -> shaft power (assumed)
 

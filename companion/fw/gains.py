@@ -31,7 +31,7 @@ import numpy as np
 
 from companion.airframe import Airframe, load_airframe
 
-LOOP_HZ = 250  # firmware control loop rate
+LOOP_HZ = 100  # firmware loop rate: the measured AVR step (simavr) fits 100 Hz, not more
 PEAK_TORQUE_FRACTION = 0.8  # of the available torque, on a 5 degree step
 MAX_OVERSHOOT = 0.01
 STEP_RAD = math.radians(5.0)

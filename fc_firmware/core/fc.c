@@ -3,6 +3,11 @@
 
 #include "fc.h"
 
+/* Profiling hook: the cycle bench defines it to write a port the simulator watches. */
+#ifndef FC_PROFILE_MARK
+#define FC_PROFILE_MARK(n) ((void)0)
+#endif
+
 void fc_init(fc_state_t *st, const fc_params_t *params_or_null) {
   memset(st, 0, sizeof(*st));
   if (params_or_null) {
@@ -60,7 +65,9 @@ void fc_step(fc_state_t *st, const fc_inputs_t *in, fc_outputs_t *out) {
   if (in->esc_ok) memcpy(st->esc_rpm, in->esc_rpm, sizeof(st->esc_rpm));
 
   fc_estimator_step(st, in, dt);
+  FC_PROFILE_MARK(2);
   fc_modes_step(st, in, dt);
+  FC_PROFILE_MARK(3);
   if (st->armed) {
     fc_mix(st);
     fc_control_observe(st, dt);
@@ -76,5 +83,6 @@ void fc_step(fc_state_t *st, const fc_inputs_t *in, fc_outputs_t *out) {
   out->armed = st->armed;
   out->params_dirty = st->params_dirty;
   st->params_dirty = 0;
+  FC_PROFILE_MARK(4);
   fc_mavlink_telemetry(st, in, dt);
 }

@@ -30,7 +30,7 @@ typedef uint32_t fc_time_t;
 #define FC_SEC_US(s) ((fc_time_t)((s) * 1e6f))
 #define FC_COMP_ID 1 /* MAV_COMP_ID_AUTOPILOT1 */
 #define FC_POS_HIST 8 /* past position estimates kept for vision latency compensation */
-#define FC_POS_HIST_STEPS 5 /* estimator steps between history entries (20 ms at 250 Hz) */
+#define FC_POS_HIST_STEPS (FC_LOOP_HZ / 50) /* steps between history entries: 20 ms */
 
 /* Flight modes (PX4 main/sub-mode encoding is used on the wire; see fc_mavlink.c). */
 typedef enum {

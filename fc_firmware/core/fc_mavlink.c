@@ -63,14 +63,18 @@ static const char *const fc_texts[FC_TEXT_COUNT] FC_ROM = {
 };
 
 /* ---- transmit: finalize into a stack message, copy the frame into the TX ring ---- */
+/* Index arithmetic by compare, not modulo: the ring size need not be a power of two, and a
+ * 16-bit modulo per byte would cost the AVR ~200 cycles. */
 static uint16_t ring_free(const fc_tx_ring_t *r) {
-  uint16_t used = (uint16_t)((r->head + FC_TX_RING_SIZE - r->tail) % FC_TX_RING_SIZE);
+  fc_ring_idx_t head = r->head, tail = r->tail;
+  uint16_t used = head >= tail ? (uint16_t)(head - tail) : (uint16_t)(FC_TX_RING_SIZE - tail + head);
   return (uint16_t)(FC_TX_RING_SIZE - 1u - used);
 }
 
 static void ring_put(fc_tx_ring_t *r, uint8_t b) {
-  r->buf[r->head] = b;
-  r->head = (fc_ring_idx_t)((r->head + 1u) % FC_TX_RING_SIZE);
+  fc_ring_idx_t h = r->head;
+  r->buf[h] = b;
+  r->head = (fc_ring_idx_t)(h + 1u == FC_TX_RING_SIZE ? 0u : h + 1u);
 }
 
 uint16_t fc_tx_pending(const fc_state_t *st) {
@@ -80,8 +84,9 @@ uint16_t fc_tx_pending(const fc_state_t *st) {
 int fc_tx_pop(fc_state_t *st, uint8_t *byte) {
   fc_tx_ring_t *r = &st->tx;
   if (r->head == r->tail) return 0;
-  *byte = r->buf[r->tail];
-  r->tail = (fc_ring_idx_t)((r->tail + 1u) % FC_TX_RING_SIZE);
+  fc_ring_idx_t t = r->tail;
+  *byte = r->buf[t];
+  r->tail = (fc_ring_idx_t)(t + 1u == FC_TX_RING_SIZE ? 0u : t + 1u);
   return 1;
 }
 

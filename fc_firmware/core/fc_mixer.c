@@ -14,6 +14,10 @@
 #define C FC_AF_YAW_RATIO_M
 #define TMAX FC_AF_T_MAX_N
 #define MOTOR_IDLE 0.08f /* normalised rotor-speed command when armed and idle */
+/* reciprocals as constants: the AVR divides in ~500 cycles, multiplies in ~150 */
+#define INV_4DD (1.0f / (4.0f * D * D))
+#define INV_4C (1.0f / (4.0f * C))
+#define INV_TMAX (1.0f / TMAX)
 
 /* 0 front-right CCW, 1 rear-left CCW, 2 front-left CW, 3 rear-right CW */
 static const float RX[FC_MOTORS] = {D, -D, D, -D};
@@ -41,7 +45,7 @@ static void mix(fc_state_t *st, float t[FC_MOTORS], int8_t lost) {
   float lo = 1e9f, hi = -1e9f;
   uint8_t sat = 0;
   for (int i = 0; i < FC_MOTORS; i++) {
-    rp[i] = (-RY[i] * tau[0] + RX[i] * tau[1]) / (4.0f * D * D);
+    rp[i] = (-RY[i] * tau[0] + RX[i] * tau[1]) * INV_4DD;
     if (rp[i] < lo) lo = rp[i];
     if (rp[i] > hi) hi = rp[i];
   }
@@ -58,7 +62,7 @@ static void mix(fc_state_t *st, float t[FC_MOTORS], int8_t lost) {
   float b = fc_clampf(base, -lo, TMAX - hi);
   if (b != base) sat = 1;
   /* 3. yaw: commanded (four rotors) or whatever zeroes the lost rotor (three rotors) */
-  float yaw_share = tau[2] / (4.0f * C);
+  float yaw_share = tau[2] * INV_4C;
   if (lost >= 0) yaw_share = -(b + rp[lost]) / RS[lost];
   float ky = 1.0f;
   for (int i = 0; i < FC_MOTORS; i++) {
@@ -84,8 +88,8 @@ void fc_mix(fc_state_t *st) {
   delivered(st, t);
   for (int i = 0; i < FC_MOTORS; i++) {
     st->motor_thrust_n[i] = t[i];
-    /* T = kf w^2 and w = u w_max  =>  u = sqrt(T / kf) / w_max */
-    float u = sqrtf(t[i] / FC_AF_KF) / FC_AF_W_MAX_RAD_S;
+    /* T = kf w^2 and w = u w_max  =>  u = sqrt(T / kf) / w_max = sqrt(T / T_max) */
+    float u = sqrtf(t[i] * INV_TMAX);
     uint8_t lost = (i == st->lost_motor && st->mode == FC_MODE_MOTOR_LOSS);
     st->motor_u[i] = lost ? 0.0f : fc_clampf(u, MOTOR_IDLE, 1.0f);
   }

@@ -9,7 +9,7 @@
 
 #define FC_G FC_AF_GRAVITY_M_S2
 #define TARGET_TIMEOUT_US 500000u
-#define POS_DECIMATION 5 /* 250 Hz / 5 = 50 Hz */
+#define POS_DECIMATION (FC_LOOP_HZ / 50) /* position loop at 50 Hz */
 #define STICK_TIMEOUT_US 500000u
 #define LANDED_STEPS (FC_LOOP_HZ / 2)       /* 0.5 s of "landed" evidence */
 #define IDLE_DISARM_US 10000000u            /* armed on the ground, idle: disarm after 10 s */

@@ -49,7 +49,7 @@
   X(EST_VIS_KP, FC_PT_FLOAT, 0.6f, 0, 1, "", "Vision position gain per update") \
   X(EST_VIS_KV, FC_PT_FLOAT, 2.0f, 0, 20, "1/s", "Vision velocity gain per update") \
   X(EST_VIS_KB, FC_PT_FLOAT, 0.5f, 0, 10, "1/s2", "Accel bias gain per vision update") \
-  X(EST_BARO_K, FC_PT_FLOAT, 0.02f, 0, 1, "", "Baro altitude gain per step") \
+  X(EST_BARO_K, FC_PT_FLOAT, 0.05f, 0, 1, "", "Baro altitude gain per step") \
   X(EST_VIS_LAG_MS, FC_PT_FLOAT, 0, 0, 150, "ms", "Extra vision latency added to stamps") \
   X(VIS_TIMEOUT_S, FC_PT_FLOAT, 0.5f, 0.1f, 5, "s", "Vision lost after this silence") \
   X(FS_HB_TIMEOUT, FC_PT_FLOAT, 1.0f, 0.2f, 10, "s", "Companion heartbeat lost after") \
@@ -61,10 +61,10 @@
   X(TKO_ALT_M, FC_PT_FLOAT, 1.0f, 0.2f, 20, "m", "Default takeoff altitude") \
   X(ARM_TILT_DEG, FC_PT_FLOAT, 20.0f, 1, 90, "deg", "Refuse to arm when tilted more") \
   X(ML_DESC_SPD, FC_PT_FLOAT, 0.5f, 0.1f, 3, "m/s", "Descent speed in motor-loss mode") \
-  X(SR_IMU_HZ, FC_PT_FLOAT, 100, 0, 250, "Hz", "HIGHRES_IMU stream rate") \
-  X(SR_ATT_HZ, FC_PT_FLOAT, 50, 0, 250, "Hz", "ATTITUDE(_QUATERNION) stream rate") \
-  X(SR_POS_HZ, FC_PT_FLOAT, 30, 0, 250, "Hz", "LOCAL_POSITION_NED stream rate") \
-  X(SR_MOT_HZ, FC_PT_FLOAT, 50, 0, 250, "Hz", "SERVO_OUTPUT_RAW and ESC_STATUS rate") \
+  X(SR_IMU_HZ, FC_PT_FLOAT, 100, 0, 100, "Hz", "HIGHRES_IMU stream rate (<= loop rate)") \
+  X(SR_ATT_HZ, FC_PT_FLOAT, 50, 0, 100, "Hz", "ATTITUDE(_QUATERNION) stream rate") \
+  X(SR_POS_HZ, FC_PT_FLOAT, 30, 0, 100, "Hz", "LOCAL_POSITION_NED stream rate") \
+  X(SR_MOT_HZ, FC_PT_FLOAT, 50, 0, 100, "Hz", "SERVO_OUTPUT_RAW and ESC_STATUS rate") \
   X(SR_SYS_HZ, FC_PT_FLOAT, 2, 0, 50, "Hz", "SYS_STATUS, BATTERY, EXT_STATE rate")
 
 enum {

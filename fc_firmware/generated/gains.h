@@ -4,7 +4,7 @@
 #ifndef FC_GAINS_H
 #define FC_GAINS_H
 
-#define FC_LOOP_HZ 250
+#define FC_LOOP_HZ 100
 #define FC_AF_MASS_KG 0.468f
 #define FC_AF_GRAVITY_M_S2 9.81f
 #define FC_AF_IXX 0.004856f
@@ -23,11 +23,11 @@
 /* LQR rows K = [angle, rate, delivered torque], tau_cmd = -K x (N m).
  * veg preset: saturation-aware, 5 deg step peak <= 80% of the
  * available torque, overshoot <= 1% (linear model with motor lag). */
-#define FC_LQR_VEG_ROLL {6.69615f, 0.428338f, 1.13177f}  /* Q=diag(131.312, 0.131312, 0) R=2.30305 */
-#define FC_LQR_VEG_PITCH {6.69615f, 0.428338f, 1.13177f}  /* Q=diag(131.312, 0.131312, 0) R=2.30305 */
-#define FC_LQR_VEG_YAW {1.61007f, 0.225814f, 0.424587f}  /* Q=diag(131.312, 0.537855, 0) R=46.4434 */
-#define FC_LQR_PAPER_ROLL {7.48844f, 1.09282f, 0.0f}  /* Q=diag(5, 0.1, 0) R=0.01 */
-#define FC_LQR_PAPER_PITCH {7.48844f, 1.09282f, 0.0f}  /* Q=diag(5, 0.1, 0) R=0.01 */
-#define FC_LQR_PAPER_YAW {6.08148f, 1.39866f, 0.0f}  /* Q=diag(1, 0.05, 0) R=0.01 */
+#define FC_LQR_VEG_ROLL {6.69615f, 0.428803f, 1.13789f}  /* Q=diag(131.312, 0.131312, 0) R=1.49766 */
+#define FC_LQR_VEG_PITCH {6.69615f, 0.428803f, 1.13789f}  /* Q=diag(131.312, 0.131312, 0) R=1.49766 */
+#define FC_LQR_VEG_YAW {1.61007f, 0.225917f, 0.426233f}  /* Q=diag(131.312, 0.537855, 0) R=40.4274 */
+#define FC_LQR_PAPER_ROLL {3.24182f, 0.491602f, 0.0f}  /* Q=diag(5, 0.1, 0) R=0.01 */
+#define FC_LQR_PAPER_PITCH {3.24182f, 0.491602f, 0.0f}  /* Q=diag(5, 0.1, 0) R=0.01 */
+#define FC_LQR_PAPER_YAW {3.38818f, 0.796007f, 0.0f}  /* Q=diag(1, 0.05, 0) R=0.01 */
 
 #endif

@@ -168,8 +168,10 @@ def test_timesync_is_answered_with_fc_time(sim):
 
 def test_set_message_interval_changes_a_stream_rate(sim):
     mav = sim.mav
-    assert sim.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_HIGHRES_IMU, 5000) == 0
+    assert sim.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_HIGHRES_IMU, 20000) == 0
     start = len(sim.messages)
     sim.run(1.0)
-    assert len(_msgs(sim, start, "HIGHRES_IMU")) == pytest.approx(200, abs=10)
-    assert math.isclose(sim.fw.param("SR_IMU_HZ"), 200.0)
+    assert len(_msgs(sim, start, "HIGHRES_IMU")) == pytest.approx(50, abs=3)
+    assert math.isclose(sim.fw.param("SR_IMU_HZ"), 50.0)
+    # faster than the loop is refused
+    assert sim.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_HIGHRES_IMU, 2000) != 0

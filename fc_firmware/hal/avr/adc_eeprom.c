@@ -38,8 +38,8 @@ void hal_params_queue_save(const fc_params_t *p) {
   ee_next = 0;
 }
 
-/* One byte per loop: a byte write takes 3.4 ms, under the 4 ms loop, so the loop never
- * waits on the EEPROM (eeprom_update_byte skips bytes that are already equal). */
+/* One byte per pass, only when the EEPROM is idle: a byte write takes 3.4 ms, so the loop
+ * never waits on it (eeprom_update_byte skips bytes that are already equal). */
 void hal_params_service(void) {
   if (ee_next >= FC_PARAM_STORE_BYTES || !ee_src || !eeprom_is_ready()) return;
   eeprom_update_byte(EE_ADDR + ee_next, fc_params_blob_byte(ee_src, ee_next));

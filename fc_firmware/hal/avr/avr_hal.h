@@ -6,7 +6,7 @@
  * (16-bit, phase-correct, 0.5 us steps) drives D9/D10, Timer2 (8-bit, phase-correct, 8 us
  * steps) drives D3/D11. Every hobby ESC accepts it; OneShot125 would need 16-bit resolution on
  * all four pins, which the 328P's single 16-bit timer cannot give without jittery software
- * pulses. Timer0 makes the 250 Hz loop tick and the microsecond clock.
+ * pulses. Timer0 makes the loop tick (FC_LOOP_HZ) and the microsecond clock.
  * Motor order: 0 -> D9, 1 -> D10, 2 -> D11, 3 -> D3.
  */
 #ifndef AVR_HAL_H
@@ -23,7 +23,7 @@ uint8_t hal_uart_rx_overflows(void);
 
 void hal_timer_init(void);
 uint32_t hal_micros(void);
-uint8_t hal_tick_pending(void);       /* 1 once per 4 ms loop period (consumes the tick) */
+uint8_t hal_tick_pending(void);       /* 1 once per loop period (consumes the tick) */
 
 void hal_esc_init(void);
 void hal_esc_write(const uint16_t pwm_us[4]);

@@ -32,7 +32,7 @@ int main(void) {
     in.t_us = hal_micros();
     in.imu_ok = imu_ok && hal_mpu9250_read(in.gyro_rad_s, in.accel_m_s2) == 0;
     in.baro_ok = 0;
-    if (baro_ok && ++baro_div >= 5) { /* 50 Hz: the BMP280's rate at x4 oversampling */
+    if (baro_ok && ++baro_div >= FC_LOOP_HZ / 50) { /* 50 Hz: BMP280 at x4 oversampling */
       baro_div = 0;
       in.baro_ok = hal_bmp280_read(&in.baro_pa) == 0;
     }

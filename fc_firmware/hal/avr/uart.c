@@ -45,8 +45,9 @@ ISR(USART_UDRE_vect) {
     UCSR0B &= (uint8_t)~_BV(UDRIE0);
     return;
   }
-  UDR0 = r->buf[r->tail];
-  r->tail = (fc_ring_idx_t)((r->tail + 1u) % FC_TX_RING_SIZE);
+  fc_ring_idx_t t = r->tail;
+  UDR0 = r->buf[t];
+  r->tail = (fc_ring_idx_t)(t + 1u == FC_TX_RING_SIZE ? 0u : t + 1u);
 }
 
 void hal_uart_kick(fc_state_t *st) {

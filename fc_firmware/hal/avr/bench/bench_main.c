@@ -26,8 +26,8 @@ int main(void) {
   in.imu_ok = in.battery_ok = 1;
   in.esc_ok = 0;
   for (uint16_t k = 0; k < 1000; k++) {
-    in.t_us = 4000u * (uint32_t)(k + 1);
-    in.baro_ok = (k % 5) == 0;
+    in.t_us = (1000000u / FC_LOOP_HZ) * (uint32_t)(k + 1);
+    in.baro_ok = (k % 2) == 0; /* 50 Hz */
     in.gyro_rad_s[0] = 0.002f * (float)((int16_t)(k % 7) - 3);
     if (k == 300) { /* take off: armed, flying, with a vision fix */
       float pos[3] = {0.0f, 0.0f, -1.0f}, att[2] = {0.0f, 0.0f};
@@ -35,7 +35,7 @@ int main(void) {
       fc_arm(&st, 1);
       st.landed = 0;
     }
-    if (k > 300 && (k % 25) == 0) { /* 10 Hz vision updates */
+    if (k > 300 && (k % 10) == 0) { /* 10 Hz vision updates */
       float pos[3] = {0.01f, -0.02f, -1.0f}, att[2] = {0.0f, 0.0f};
       fc_estimator_vision(&st, in.t_us - 30000u, pos, att, 0.01f, 0);
     }

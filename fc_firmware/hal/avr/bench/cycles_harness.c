@@ -1,32 +1,40 @@
 /*
- * simavr harness: load the bench ELF, count CPU cycles between GPIOR0 writes of 1 and 0
- * (one fc_step each), group them by the phase/controller code in GPIOR1, print
- * "cycles <phase> <controller> <n> <mean> <max>" lines and a JSON summary line.
+ * simavr harness: load the bench ELF and count CPU cycles of each fc_step. The bench writes
+ * GPIOR0 = 1 at the start of a step, the core writes 2, 3, 4 at its phase boundaries
+ * (FC_PROFILE_MARK) and the bench writes 0 at the end; GPIOR1 names the phase/controller
+ * group, GPIOR2 = 0xAA ends the run. Prints one line per group, the mean cycles of each
+ * segment in flight, and a JSON summary line.
  */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "avr_ioport.h"
 #include "sim_avr.h"
 #include "sim_elf.h"
-#include "avr_ioport.h"
 
-static avr_cycle_count_t t_start;
-static uint8_t group;
-static uint64_t sum[256], n[256], mx[256];
+#define N_SEG 5
+static const char *const SEG_NAMES[N_SEG] = {"", "estimator", "modes+control", "mixer+observer",
+                                             "telemetry"};
+static avr_cycle_count_t t_start, t_mark;
+static uint8_t group, last_mark;
+static uint64_t sum[256], n[256], mx[256], seg[N_SEG], seg_steps;
 static int done;
 
 static void on_gpior0(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param) {
-  (void)addr;
   (void)param;
   avr->data[addr] = v;
+  if (t_start && last_mark < N_SEG && (group & 0x20)) seg[last_mark] += avr->cycle - t_mark;
+  t_mark = avr->cycle;
+  last_mark = v;
   if (v == 1) {
     t_start = avr->cycle;
-  } else if (t_start) {
+  } else if (v == 0 && t_start) {
     uint64_t c = avr->cycle - t_start;
     sum[group] += c;
     n[group]++;
     if (c > mx[group]) mx[group] = c;
+    if (group & 0x20) seg_steps++;
     t_start = 0;
   }
 }
@@ -62,7 +70,7 @@ int main(int argc, char **argv) {
   avr_init(avr);
   avr->frequency = 16000000;
   avr_load_firmware(avr, &fw);
-  /* GPIOR0..2 sit at I/O 0x1E, 0x2A, 0x2B (data space +0x20) on the megaAVRs used here */
+  /* GPIOR0, GPIOR1, GPIOR2: I/O 0x1E, 0x2A, 0x2B = data space 0x3E, 0x4A, 0x4B */
   avr_register_io_write(avr, 0x3E, on_gpior0, NULL);
   avr_register_io_write(avr, 0x4A, on_gpior1, NULL);
   avr_register_io_write(avr, 0x4B, on_gpior2, NULL);
@@ -86,6 +94,9 @@ int main(int argc, char **argv) {
       flight_n += n[g];
     }
   }
+  for (int k = 1; k < N_SEG; k++)
+    printf("segment %s %.0f\n", SEG_NAMES[k],
+           seg_steps ? (double)seg[k] / (double)seg_steps : 0.0);
   printf("{\"cycles_per_step_max\": %llu, \"cycles_per_step_flight_mean\": %.0f, \"mcu\": \"%s\"}\n",
          (unsigned long long)worst, flight_n ? (double)flight_sum / (double)flight_n : 0.0, argv[2]);
   return 0;
