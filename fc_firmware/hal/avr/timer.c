@@ -28,8 +28,8 @@ ISR(TIMER0_COMPA_vect) {
 }
 
 uint32_t hal_micros(void) {
-  uint32_t t;
-  uint8_t c;
+  uint32_t t = 0;
+  uint8_t c = 0;
   ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
     t = ticks;
     c = TCNT0;
@@ -42,7 +42,7 @@ uint32_t hal_micros(void) {
 }
 
 uint8_t hal_tick_pending(void) {
-  uint8_t f;
+  uint8_t f = 0;
   ATOMIC_BLOCK(ATOMIC_RESTORESTATE) {
     f = tick_flag;
     tick_flag = 0;
