@@ -7,6 +7,10 @@ from importlib import import_module
 
 #: Benchmark name -> (module, one-line description). Only benchmarks that exist are listed.
 BENCHES: dict[str, tuple[str, str]] = {
+    "firmware": (
+        "companion.bench.firmware_bench",
+        "AVR flash, static RAM and CPU cycles per control step (simavr)",
+    ),
     "link": (
         "companion.bench.link_bench",
         "link layer msgs/s and latency over codec, in-process, UDP, TCP and pty serial",

@@ -92,6 +92,63 @@ def _cmd_link_watch(args: argparse.Namespace) -> int:
     return 0 if count or args.count <= 0 else 1
 
 
+def _cmd_fw_build(args: argparse.Namespace) -> int:
+    from companion.fw import build
+
+    build.make("host")
+    print(f"host library: {build.FW_DIR / 'build/host/libvegfc.so'}")
+    size = build.avr_size()
+    print(f"AVR: flash {size.flash_bytes} B / {build.FLASH_LIMIT_BYTES} B, "
+          f"static RAM {size.ram_bytes} B / {build.RAM_LIMIT_BYTES} B")
+    if not size.fits:
+        print("AVR build refused by the size check (see `veg bench firmware`)", file=sys.stderr)
+        return 1
+    print(f"AVR: {build.AVR_HEX}")
+    return 0
+
+
+def _cmd_fw_size(args: argparse.Namespace) -> int:
+    from companion.fw import build
+
+    size = build.avr_size()
+    print(f"flash_bytes {size.flash_bytes} (limit {build.FLASH_LIMIT_BYTES})")
+    print(f"static_ram_bytes {size.ram_bytes} (limit {build.RAM_LIMIT_BYTES})")
+    return 0 if size.fits else 1
+
+
+def _cmd_fw_cycles(args: argparse.Namespace) -> int:
+    from companion.fw import build
+
+    cyc = build.avr_cycles()
+    for row in cyc.rows:
+        print(row)
+    for name, value in cyc.segments.items():
+        print(f"segment {name} {value:.0f}")
+    print(f"max {cyc.max_cycles} cycles per step, flight mean {cyc.flight_mean_cycles:.0f} "
+          f"({cyc.mcu} in simavr); budget at 100 Hz: {build.CYCLE_BUDGET_100HZ}")
+    return 0 if cyc.max_cycles <= build.CYCLE_BUDGET_100HZ else 1
+
+
+def _cmd_fw_gains(args: argparse.Namespace) -> int:
+    from companion.fw import gains
+
+    if args.check:
+        if gains.is_current(args.airframe):
+            print(f"{gains.GAINS_HEADER} is current")
+            return 0
+        print(f"{gains.GAINS_HEADER} differs from what `veg fw gains` generates", file=sys.stderr)
+        return 1
+    print(f"wrote {gains.generate(args.airframe)}")
+    return 0
+
+
+def _cmd_fw_flash(args: argparse.Namespace) -> int:
+    from companion.fw import build
+
+    print(build.flash(args.port, args.bootloader, dry_run=args.dry_run))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every working verb."""
     from companion import bench
@@ -127,6 +184,26 @@ def build_parser() -> argparse.ArgumentParser:
         func=_cmd_dialect_check)
     dsub.add_parser("ids", help="show Veg's message ids and check them against bundled dialects"
                     ).set_defaults(func=_cmd_dialect_ids)
+
+    p = sub.add_parser("fw", help="flight-controller firmware: build, size, cycles, gains, flash")
+    fsub = p.add_subparsers(dest="action", metavar="ACTION")
+    fsub.required = True
+    fsub.add_parser("build", help="build the host library and the ATmega328P firmware"
+                    ).set_defaults(func=_cmd_fw_build)
+    fsub.add_parser("size", help="flash and static RAM of the AVR build against the limits"
+                    ).set_defaults(func=_cmd_fw_size)
+    fsub.add_parser("cycles", help="CPU cycles per control step on the AVR, run in simavr"
+                    ).set_defaults(func=_cmd_fw_cycles)
+    g = fsub.add_parser("gains", help="generate fc_firmware/generated/gains.h from the airframe")
+    g.add_argument("--airframe", default="veg_quad", help="airframe name or YAML path")
+    g.add_argument("--check", action="store_true", help="fail if the committed header is stale")
+    g.set_defaults(func=_cmd_fw_gains)
+    fl = fsub.add_parser("flash", help="program an Arduino Nano through its bootloader (avrdude)")
+    fl.add_argument("--port", required=True, help="serial port of the Nano, e.g. /dev/ttyUSB0")
+    fl.add_argument("--bootloader", default="optiboot", choices=["optiboot", "old"],
+                    help="optiboot (115200 baud, default) or old ATmegaBOOT (57600)")
+    fl.add_argument("--dry-run", action="store_true", help="print the avrdude command only")
+    fl.set_defaults(func=_cmd_fw_flash)
 
     p = sub.add_parser("link", help="MAVLink link tools")
     lsub = p.add_subparsers(dest="action", metavar="ACTION")
