@@ -106,6 +106,15 @@ void fc_attitude_control(fc_state_t *st, float dt) {
   fc_quat_t qe = fc_quat_mul(fc_quat_conj(st->est.q), st->q_sp);
   float sgn = qe.w < 0.0f ? -2.0f : 2.0f;
   float err[3] = {sgn * qe.x, sgn * qe.y, sgn * qe.z};
+  if (st->yaw_free) {
+    /* reduced attitude: only the thrust axis matters. With z' = the desired body z seen in
+     * body axes (third column of R(q_e)), the tilt error is e3 x z' = (-z'_y, z'_x). */
+    float z[3];
+    fc_quat_zaxis(qe, z);
+    err[0] = -z[1];
+    err[1] = z[0];
+    err[2] = 0.0f;
+  }
   float rate_sp[3] = {0.0f, 0.0f, st->yaw_rate_sp};
   uint8_t ctrl = (uint8_t)FC_PARAM(st, ATT_CTRL);
   const float(*lqr)[3] = FC_PARAM(st, LQR_PRESET) > 0.5f ? LQR_PAPER : LQR_VEG;
@@ -129,7 +138,8 @@ void fc_attitude_control(fc_state_t *st, float dt) {
     }
     c->prev_err[i] = err[i];
   }
-  if (ctrl == 2) { /* gyroscopic term of Euler's equation, J w' + w x (J w) = tau */
+  if (ctrl == 2 || st->yaw_free) { /* gyroscopic term of Euler's J w' + w x (J w) = tau;
+                                     * in motor-loss mode the spin makes it large */
     tau[0] += (INERTIA[2] - INERTIA[1]) * w[1] * w[2];
     tau[1] += (INERTIA[0] - INERTIA[2]) * w[2] * w[0];
     tau[2] += (INERTIA[1] - INERTIA[0]) * w[0] * w[1];

@@ -40,8 +40,21 @@ static void delivered(fc_state_t *st, const float t[FC_MOTORS]) {
  * so that rotor k's share is exactly zero, which is the three-rotor solution of
  * [sum T; tau_x; tau_y] with yaw left free. */
 static void mix(fc_state_t *st, float t[FC_MOTORS], int8_t lost) {
-  const float *tau = st->torque_cmd;
+  float tau[3] = {st->torque_cmd[0], st->torque_cmd[1], st->torque_cmd[2]};
   float rp[FC_MOTORS], yw[FC_MOTORS];
+  if (lost >= 0) {
+    /* Three rotors can only push: the rotor opposite the lost one gives
+     * T_opp = (y_k tau_x - x_k tau_y) / (2 d^2), which must stay >= 0. A roll/pitch demand on
+     * the wrong side of that line is projected onto it (the spinning body brings the
+     * direction round again within half a turn). */
+    float nx = RY[lost], ny = -RX[lost];
+    float side = nx * tau[0] + ny * tau[1];
+    if (side < 0.0f) {
+      float k = side / (nx * nx + ny * ny);
+      tau[0] -= k * nx;
+      tau[1] -= k * ny;
+    }
+  }
   float lo = 1e9f, hi = -1e9f;
   uint8_t sat = 0;
   for (int i = 0; i < FC_MOTORS; i++) {

@@ -154,8 +154,8 @@ def test_fdi_emergency_enters_motor_loss_mode(sim):
     vz = _truth(sim).vel_m_s[2]
     tilt = np.degrees(np.arccos(np.clip(1 - 2 * (sim.vehicle.state.q[1] ** 2 +
                                                   sim.vehicle.state.q[2] ** 2), -1, 1)))
-    assert vz < 2.0, f"touchdown at {vz:.2f} m/s"
-    assert tilt < 45.0, f"touchdown tilted {tilt:.0f} deg"
+    assert vz < 1.0, f"touchdown at {vz:.2f} m/s"
+    assert tilt < 15.0, f"touchdown tilted {tilt:.0f} deg"
 
 
 def test_each_controller_flies(sim):
