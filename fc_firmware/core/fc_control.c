@@ -18,10 +18,12 @@ void fc_control_reset(fc_state_t *st) { memset(&st->ctl, 0, sizeof(st->ctl)); }
 /* Thrust vector F (NED, N) and yaw -> attitude whose body z is -F/|F| (thrust acts along
  * -z): q = q_yaw (x) q_tilt, q_tilt the shortest rotation from e3 to z in the heading frame,
  * q = [1 + a.b, a x b] normalised for a = e3 (the two-vector quaternion). */
-static fc_quat_t attitude_from_thrust(const float f[3], float yaw) {
-  float n = sqrtf(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
-  fc_quat_t q = {1.0f, 0.0f, 0.0f, 0.0f};
-  if (!(n > 1e-3f)) return fc_quat_mul(fc_quat_from_euler(0.0f, 0.0f, yaw), q);
+static void attitude_from_thrust(const float f[3], float yaw, fc_quat_t *out) {
+  float n = sqrtf(fc_dot(f, f, 3));
+  if (!(n > 1e-3f)) {
+    fc_quat_from_euler(0.0f, 0.0f, yaw, out);
+    return;
+  }
   float ch = cosf(0.5f * yaw), sh = sinf(0.5f * yaw);
   float c = ch * ch - sh * sh, s = 2.0f * sh * ch; /* double-angle: two trig calls, not four */
   float inv = -1.0f / n;
@@ -29,7 +31,8 @@ static fc_quat_t attitude_from_thrust(const float f[3], float yaw) {
   float hx = c * zx + s * zy, hy = -s * zx + c * zy;
   fc_quat_t tilt = {1.0f + zz, -hy, hx, 0.0f};
   fc_quat_t qy = {ch, 0.0f, 0.0f, sh};
-  return fc_quat_mul(qy, fc_quat_normalize(tilt));
+  fc_quat_normalize(&tilt);
+  fc_quat_mul(&qy, &tilt, out);
 }
 
 /* Saturate the horizontal part of v to norm lim. */
@@ -84,12 +87,12 @@ void fc_position_control(fc_state_t *st, float dt) {
   /* never ask for less than 20 % of hover thrust, nor more than 90 % of g upwards */
   acc[2] = fc_clampf(acc[2], -0.9f * FC_G, 0.8f * FC_G);
   float f[3] = {mass * acc[0], mass * acc[1], mass * (acc[2] - FC_G)};
-  float yaw = st->yaw_free ? fc_quat_yaw(e->q) : (t->use_yaw ? t->yaw : st->hold_yaw);
-  st->q_sp = attitude_from_thrust(f, yaw);
+  float yaw = st->yaw_free ? fc_quat_yaw(&e->q) : (t->use_yaw ? t->yaw : st->hold_yaw);
+  attitude_from_thrust(f, yaw, &st->q_sp);
   st->yaw_rate_sp = (t->use_yaw_rate && !st->yaw_free) ? t->yaw_rate : 0.0f;
   /* collective: the part of F along the current thrust axis (PX4's projection) */
   float zb_now[3];
-  fc_quat_zaxis(e->q, zb_now);
+  fc_quat_zaxis(&e->q, zb_now);
   float thrust = -(f[0] * zb_now[0] + f[1] * zb_now[1] + f[2] * zb_now[2]);
   st->thrust_sp_n = fc_clampf(thrust, 0.0f, 4.0f * FC_AF_T_MAX_N);
 }
@@ -103,14 +106,15 @@ void fc_attitude_control(fc_state_t *st, float dt) {
   fc_control_t *c = &st->ctl;
   const float *w = st->est.rate_rad_s;
   /* error rotation in body axes: q_e = q^-1 (x) q_sp, angle vector ~ 2 sign(w) vec(q_e) */
-  fc_quat_t qe = fc_quat_mul(fc_quat_conj(st->est.q), st->q_sp);
+  fc_quat_t qe;
+  fc_quat_conj_mul(&st->est.q, &st->q_sp, &qe);
   float sgn = qe.w < 0.0f ? -2.0f : 2.0f;
   float err[3] = {sgn * qe.x, sgn * qe.y, sgn * qe.z};
   if (st->yaw_free) {
     /* reduced attitude: only the thrust axis matters. With z' = the desired body z seen in
      * body axes (third column of R(q_e)), the tilt error is e3 x z' = (-z'_y, z'_x). */
     float z[3];
-    fc_quat_zaxis(qe, z);
+    fc_quat_zaxis(&qe, z);
     err[0] = -z[1];
     err[1] = z[0];
     err[2] = 0.0f;

@@ -31,7 +31,7 @@ static void align_from_accel(fc_estimator_t *e, const float a[3]) {
    * pitch = atan2(ax, sqrt(ay^2 + az^2)). */
   float roll = atan2f(-a[1], -a[2]);
   float pitch = atan2f(a[0], sqrtf(a[1] * a[1] + a[2] * a[2]));
-  e->q = fc_quat_from_euler(roll, pitch, 0.0f);
+  fc_quat_from_euler(roll, pitch, 0.0f, &e->q);
 }
 
 /* Mahony, Hamel & Pflimlin (2008), "Nonlinear complementary filters on the special
@@ -80,12 +80,13 @@ static void attitude_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
   }
   /* q' = 1/2 q (x) (0, w) */
   fc_quat_t dq = {0.0f, w[0], w[1], w[2]};
-  fc_quat_t qd = fc_quat_mul(e->q, dq);
+  fc_quat_t qd;
+  fc_quat_mul(&e->q, &dq, &qd);
   e->q.w += 0.5f * qd.w * dt;
   e->q.x += 0.5f * qd.x * dt;
   e->q.y += 0.5f * qd.y * dt;
   e->q.z += 0.5f * qd.z * dt;
-  e->q = fc_quat_normalize(e->q);
+  fc_quat_normalize(&e->q);
   if (e->att_settle < 0xFFFF) e->att_settle++;
   e->att_ok = e->att_settle > ATT_SETTLE_STEPS;
 }
@@ -93,7 +94,7 @@ static void attitude_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
 static void translation_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
   fc_estimator_t *e = &st->est;
   float f_ned[3];
-  fc_quat_rotate(e->q, in->accel_m_s2, f_ned);
+  fc_quat_rotate(&e->q, in->accel_m_s2, f_ned);
   /* a = R f + g (NED: gravity is +z) */
   f_ned[2] += FC_G;
   for (int i = 0; i < 3; i++) {
@@ -199,18 +200,21 @@ void fc_estimator_vision(fc_state_t *st, fc_time_t stamp_us, const float pos[3],
   if (fc_finitef(yaw) && fc_finitef(att[0]) && fc_finitef(att[1])) {
     roll_v = att[0];
     pitch_v = att[1];
-    fc_quat_t qv = fc_quat_from_euler(roll_v, pitch_v, yaw);
+    fc_quat_t qv;
+    fc_quat_from_euler(roll_v, pitch_v, yaw, &qv);
     float frac = (first || reset) ? 1.0f : fc_clampf(FC_PARAM(st, AHRS_YAW_K) * dt_s, 0.0f, 1.0f);
     if (first || reset) {
       /* only heading is taken whole; tilt stays with the IMU until the next updates */
       float r0, p0, y0;
-      fc_quat_to_euler(e->q, &r0, &p0, &y0);
-      qv = fc_quat_from_euler(r0, p0, yaw);
+      fc_quat_to_euler(&e->q, &r0, &p0, &y0);
+      fc_quat_from_euler(r0, p0, yaw, &qv);
     }
-    fc_quat_t qe = fc_quat_mul(fc_quat_conj(e->q), qv);
+    fc_quat_t qe;
+    fc_quat_conj_mul(&e->q, &qv, &qe);
     float sgn = qe.w < 0.0f ? -1.0f : 1.0f;
     fc_quat_t dq = {1.0f, sgn * frac * qe.x, sgn * frac * qe.y, sgn * frac * qe.z};
-    e->q = fc_quat_normalize(fc_quat_mul(e->q, dq));
+    fc_quat_mul(&e->q, &dq, &e->q);
+    fc_quat_normalize(&e->q);
     if (!first && !reset) { /* the same error drives the gyro-bias estimate (Mahony's I term) */
       float err[3] = {2.0f * sgn * qe.x, 2.0f * sgn * qe.y, 2.0f * sgn * qe.z};
       for (int i = 0; i < 3; i++)

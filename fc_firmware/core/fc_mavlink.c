@@ -661,7 +661,7 @@ void fc_mavlink_telemetry(fc_state_t *st, const fc_inputs_t *in, float dt) {
   if (due(st, S_ATT, FC_PARAM(st, SR_ATT_HZ), dt)) {
     const float *w = st->est.rate_rad_s;
     m.att.time_boot_ms = t_ms;
-    fc_quat_to_euler(st->est.q, &m.att.roll, &m.att.pitch, &m.att.yaw);
+    fc_quat_to_euler(&st->est.q, &m.att.roll, &m.att.pitch, &m.att.yaw);
     memcpy(&m.att.rollspeed, w, 3 * sizeof(float));
     SEND(st, ATTITUDE, &m.att);
     memset(&m, 0, sizeof(m));

@@ -29,7 +29,7 @@ static uint8_t vision_valid(const fc_state_t *st) {
 
 static float yaw_now(const fc_state_t *st) {
   float r, p, y;
-  fc_quat_to_euler(st->est.q, &r, &p, &y);
+  fc_quat_to_euler(&st->est.q, &r, &p, &y);
   return y;
 }
 
@@ -56,7 +56,7 @@ uint8_t fc_arm_check(const fc_state_t *st, fc_mode_t mode) {
   if (!st->est.att_ok) return FC_TEXT_ARM_NO_ATT;
   if (st->failsafe & FC_FS_IMU_LOST) return FC_TEXT_ARM_IMU;
   float r, p, y;
-  fc_quat_to_euler(st->est.q, &r, &p, &y);
+  fc_quat_to_euler(&st->est.q, &r, &p, &y);
   float tilt_max = FC_PARAM(st, ARM_TILT_DEG) * FC_DEG2RAD;
   if (fc_absf(r) > tilt_max || fc_absf(p) > tilt_max) return FC_TEXT_ARM_TILT;
   if (st->battery_v > 1.0f && st->battery_v < FC_PARAM(st, BAT_ARM_V)) return FC_TEXT_ARM_BATT;
@@ -164,7 +164,7 @@ static void stick_attitude(fc_state_t *st) {
   float roll = fresh ? st->stick[1] * tilt : 0.0f;
   float pitch = fresh ? -st->stick[0] * tilt : 0.0f; /* stick forward = nose down */
   st->hold_yaw = fc_wrap_pi(st->hold_yaw + (fresh ? st->stick[3] : 0.0f) * 1.5f / FC_LOOP_HZ);
-  st->q_sp = fc_quat_from_euler(roll, pitch, st->hold_yaw);
+  fc_quat_from_euler(roll, pitch, st->hold_yaw, &st->q_sp);
   st->yaw_rate_sp = 0.0f;
 }
 

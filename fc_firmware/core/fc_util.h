@@ -15,6 +15,8 @@ float fc_absf(float v);
 /* NaN and +-inf fail (x - x is NaN for both); avoids relying on isfinite() on AVR. */
 int fc_finitef(float v);
 float fc_wrap_pi(float a);
+void fc_cross3(const float a[3], const float b[3], float out[3]);
+float fc_dot(const float *a, const float *b, uint8_t n);
 
 /* CRC-16/MCRF4XX as MAVLink uses (X.25 polynomial), for the parameter store. */
 static inline uint16_t fc_crc16_x25(const uint8_t *buf, uint16_t n) {
@@ -33,16 +35,17 @@ typedef struct {
   float w, x, y, z;
 } fc_quat_t;
 
-fc_quat_t fc_quat_mul(fc_quat_t a, fc_quat_t b);
-fc_quat_t fc_quat_conj(fc_quat_t q);
-fc_quat_t fc_quat_normalize(fc_quat_t q);
+/* By pointer: a 16-byte struct passed by value costs the AVR a stack copy at every call. */
+void fc_quat_mul(const fc_quat_t *a, const fc_quat_t *b, fc_quat_t *out); /* out may alias */
+void fc_quat_conj_mul(const fc_quat_t *a, const fc_quat_t *b, fc_quat_t *out); /* a^-1 (x) b */
+void fc_quat_normalize(fc_quat_t *q); /* in place; the identity if degenerate */
 /* ZYX Euler angles (roll, pitch, yaw) as MAVLink ATTITUDE reports them. */
-void fc_quat_to_euler(fc_quat_t q, float *roll, float *pitch, float *yaw);
-fc_quat_t fc_quat_from_euler(float roll, float pitch, float yaw);
+void fc_quat_to_euler(const fc_quat_t *q, float *roll, float *pitch, float *yaw);
+void fc_quat_from_euler(float roll, float pitch, float yaw, fc_quat_t *out);
 /* v_world = R(q) v_body */
-void fc_quat_rotate(fc_quat_t q, const float v[3], float out[3]);
-float fc_quat_yaw(fc_quat_t q);
+void fc_quat_rotate(const fc_quat_t *q, const float v[3], float out[3]);
+float fc_quat_yaw(const fc_quat_t *q);
 /* Body z axis in world axes: R(q) e3. */
-void fc_quat_zaxis(fc_quat_t q, float out[3]);
+void fc_quat_zaxis(const fc_quat_t *q, float out[3]);
 
 #endif
