@@ -134,7 +134,7 @@ typedef struct {
 } fc_mav_rx_t;
 
 typedef struct fc_state {
-  fc_params_t params;
+  /* hot, small fields first: on the AVR a field within 63 bytes of the pointer is one LDD */
   fc_estimator_t est;
   fc_control_t ctl;
   fc_target_t target;
@@ -193,6 +193,7 @@ typedef struct fc_state {
   float battery_v, battery_a;
   float baro_pa;
   uint8_t sys_msg_phase;
+  fc_params_t params; /* last: read through FC_PARAM, mostly once per use */
 } fc_state_t;
 
 /* STATUSTEXT messages, kept in flash (FC_ROM) as a table. */
