@@ -76,3 +76,13 @@ def test_flash_dry_run_prints_the_avrdude_command():
     assert r.stdout.split()[:8] == ["avrdude", "-p", "atmega328p", "-c", "arduino", "-P",
                                     "/dev/ttyUSB0", "-b"]
     assert "flash:w:" in r.stdout and r.stdout.strip().endswith(".hex:i")
+
+
+def test_readme_parameter_table_is_generated_from_the_firmware():
+    from companion.fw import params_doc
+    from sitl.firmware import load_library
+
+    rows = params_doc.parameter_rows()
+    assert len(rows) == load_library().vfc_param_count()  # the regex saw every row
+    assert params_doc.readme_is_current(), "run: python -c 'from companion.fw import " \
+        "params_doc; params_doc.update_readme()'"
