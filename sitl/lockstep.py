@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from companion.airframe import Airframe, load_airframe
+from companion.errors import VegError
 from companion.link import dialect
 from companion.link.framing import Codec, FrameScanner
 from sitl.firmware import MODES, Firmware, SensorSample
@@ -47,6 +48,13 @@ class ReferenceVehicle:
         """Ground truth."""
         return self.body.s
 
+    @property
+    def hard_contacts(self) -> int:
+        """Touchdowns faster than 0.5 m/s."""
+        return self.body.contact_impulses
+
+    collisions = 0  # a flat ground only: nothing to collide with
+
     def step(self, u: np.ndarray, dt: float) -> None:
         """Advance the rotors and the body by ``dt`` under motor commands ``u``."""
         self.rotors.step(u, dt)
@@ -61,6 +69,21 @@ class ReferenceVehicle:
         """Battery current drawn by the motors: sum(km w^3) / (eta V)."""
         r = self.rotors
         return float((r.km * r.w**3).sum() / (MOTOR_EFFICIENCY * max(voltage_v, 1.0)))
+
+
+BACKENDS = ("reference", "pybullet")
+
+
+def make_vehicle(cfg: LockstepConfig, af: Airframe):
+    """The physics backend a config names."""
+    if cfg.backend == "reference":
+        return ReferenceVehicle(af, cfg.initial_state)
+    if cfg.backend == "pybullet":
+        from sitl.vehicle import PybulletVehicle
+
+        start = cfg.initial_state.pos_m if cfg.initial_state is not None else (0.0, 0.0, 0.0)
+        return PybulletVehicle(af, start, gui=cfg.gui)
+    raise VegError(f"unknown physics backend {cfg.backend!r}; valid: {', '.join(BACKENDS)}")
 
 
 @dataclass
@@ -91,9 +114,11 @@ class LockstepConfig:
     sensor_noise: bool = True
     esc_telemetry: bool = True
     param_path: str | None = None
-    log_every: int = 10  # physics steps between log samples
+    log_every: int = 50  # physics steps between log samples (20 Hz)
     initial_state: BodyState | None = None
     params: dict[str, float] = field(default_factory=dict)
+    backend: str = "reference"  # "reference" (NumPy) or "pybullet"
+    gui: bool = False
 
 
 class Lockstep:
@@ -103,7 +128,7 @@ class Lockstep:
         self.cfg = config or LockstepConfig()
         self.rng = np.random.default_rng(self.cfg.seed)
         self.af = load_airframe(self.cfg.airframe)
-        self.vehicle = vehicle or ReferenceVehicle(self.af, self.cfg.initial_state)
+        self.vehicle = vehicle or make_vehicle(self.cfg, self.af)
         self.fw = Firmware(self.cfg.param_path)
         for name, value in self.cfg.params.items():
             self.fw.set_param(name, value)
@@ -143,14 +168,17 @@ class Lockstep:
         self.rx_pending += (codec or self.codec).pack(msg)
 
     def step(self) -> None:
-        """One physics step (1 ms); the firmware runs every 1000/FW_HZ steps."""
+        """One firmware period: the FC steps once, then the physics runs 1000/FW_HZ steps of
+        1 ms under the motor commands it produced (as the real ESCs hold them)."""
         dt = 1.0 / PHYSICS_HZ
-        if self.step_count % (PHYSICS_HZ // FW_HZ) == 0:
-            self._firmware_step()
-        self.vehicle.step(self.u, dt)
-        v, a = self.battery.step(self.vehicle.electrical_current_a(self.voltage_v), dt)
+        n = PHYSICS_HZ // FW_HZ
+        self._firmware_step()
+        vehicle, u = self.vehicle, self.u
+        for _ in range(n):
+            vehicle.step(u, dt)
+        v, a = self.battery.step(self.vehicle.electrical_current_a(self.voltage_v), n * dt)
         self.voltage_v, self.current_a = v, a
-        self.step_count += 1
+        self.step_count += n
         self.t_us = self.step_count * (1_000_000 // PHYSICS_HZ)
         if self.step_count % self.cfg.log_every == 0:
             self._log()
@@ -161,7 +189,7 @@ class Lockstep:
         s = self.vehicle.state
         imu = self.imu.read(s.rate_rad_s, self.vehicle.specific_force_body())
         if self.step_count % (PHYSICS_HZ // BARO_HZ) == 0:
-            self._last_baro_pa = self.baro.read(s.pos_m[2])
+            self._last_baro_pa = self.baro.read(float(s.pos_m[2]))
             baro_new = True
         else:
             baro_new = False
@@ -215,8 +243,8 @@ class Lockstep:
 
     # ---- flight-test helpers ----
     def run(self, seconds: float) -> None:
-        """Advance the simulation by ``seconds``."""
-        for _ in range(round(seconds * PHYSICS_HZ)):
+        """Advance the simulation by ``seconds`` (in firmware periods)."""
+        for _ in range(round(seconds * FW_HZ)):
             self.step()
 
     def run_until(self, pred: Callable[[], bool], timeout_s: float) -> bool:
@@ -224,7 +252,7 @@ class Lockstep:
         end = self.step_count + int(timeout_s * PHYSICS_HZ)
         while self.step_count < end:
             self.step()
-            if self.step_count % (PHYSICS_HZ // FW_HZ) == 0 and pred():
+            if pred():
                 return True
         return pred()
 

@@ -47,21 +47,57 @@ class Rotors:
         self.w_max = af.max_rotor_speed_rad_s
         self.tau_m = af.motor_time_constant_s
         self.pos = rotor_positions_m(af)
-        self.w = np.zeros(4)
+        self._w = [0.0, 0.0, 0.0, 0.0]
         self.faults = RotorFaults()
+        self._lag_dt = -1.0
+        self._lag_a = 0.0
 
-    def step(self, u_cmd: np.ndarray, dt: float) -> None:
-        """Advance rotor speeds by ``dt`` toward ``u_cmd`` (exact first-order lag)."""
-        u = np.clip(np.nan_to_num(np.asarray(u_cmd, dtype=float), nan=0.0), 0.0, 1.0)
-        stuck = ~np.isnan(self.faults.stuck_u)
-        u = np.where(stuck, self.faults.stuck_u, u)
-        w_cmd = u * self.w_max
-        a = math.exp(-dt / self.tau_m)
-        self.w = np.clip(a * self.w + (1 - a) * w_cmd, 0.0, self.w_max)
+    @property
+    def w(self) -> np.ndarray:
+        """Rotor speeds [rad/s]."""
+        return np.array(self._w)
+
+    @w.setter
+    def w(self, value) -> None:
+        self._w = [float(v) for v in value]
+
+    def step(self, u_cmd, dt: float) -> None:
+        """Advance rotor speeds by ``dt`` toward ``u_cmd`` (exact first-order lag).
+
+        Plain floats, not NumPy: this runs 1000 times per simulated second.
+        """
+        if dt != self._lag_dt:
+            self._lag_dt = dt
+            self._lag_a = math.exp(-dt / self.tau_m)
+        a = self._lag_a
+        stuck = self.faults.stuck_u
+        w = self._w
+        w_max = self.w_max
+        for i in range(4):
+            u = float(u_cmd[i])
+            s = stuck[i]
+            if s == s:  # not NaN: a stuck ESC holds its command
+                u = float(s)
+            if not u >= 0.0:  # also catches NaN
+                u = 0.0
+            elif u > 1.0:
+                u = 1.0
+            v = a * w[i] + (1.0 - a) * u * w_max
+            w[i] = 0.0 if v < 0.0 else (w_max if v > w_max else v)
 
     def thrusts_n(self) -> np.ndarray:
         """Per-rotor thrust [N] (after faults)."""
         return self.kf * self.w**2 * self.faults.thrust_scale
+
+    def thrust_list(self) -> list[float]:
+        """Per-rotor thrust [N] as floats (the fast path of the physics step)."""
+        kf, k = self.kf, self.faults.thrust_scale
+        return [kf * w * w * float(k[i]) for i, w in enumerate(self._w)]
+
+    def yaw_torque_nm(self) -> float:
+        """Sum of the rotors' drag torques about body z (FRD) [N m]."""
+        km, k = self.km, self.faults.thrust_scale
+        return sum(float(SPIN[i]) * km * w * w * float(k[i]) for i, w in enumerate(self._w))
 
     def body_wrench(self) -> tuple[np.ndarray, np.ndarray]:
         """Total force and torque on the body, FRD, from the rotors."""

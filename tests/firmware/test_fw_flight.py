@@ -31,7 +31,7 @@ def test_takeoff_hold_within_5cm_for_10s_and_land(sim):
     assert sim.command(sim.mav.MAV_CMD_NAV_LAND) == 0
     assert sim.run_until(lambda: not sim.fw.debug().armed, 10.0)
     assert _truth(sim).pos_m[2] == pytest.approx(0.0, abs=0.01)
-    assert sim.vehicle.body.contact_impulses == 0  # touched down at < 0.5 m/s
+    assert sim.vehicle.hard_contacts == 0  # touched down at < 0.5 m/s
 
 
 def test_position_step_converges(sim):
@@ -94,18 +94,18 @@ def test_five_degree_roll_step_in_flight(sim):
 
     def sticks(roll_deg: float, seconds: float) -> list[float]:
         out = []
-        for _ in range(int(seconds / 0.004)):
+        for _ in range(int(seconds / 0.01)):  # one stick message per firmware step
             y = int(roll_deg / tilt_max * 1000)
             sim.send(sim.mav.MAVLink_manual_control_message(1, 0, y, 500, 0, 0))
-            sim.run(0.004)
+            sim.run(0.01)
             out.append(sim.truth_euler_deg()[0])
         return out
 
-    level = np.mean(sticks(0.0, 1.0)[-25:])  # the estimator's small tilt bias stays in here
+    level = np.mean(sticks(0.0, 1.0)[-10:])  # the estimator's small tilt bias stays in here
     rolls = np.array(sticks(5.0, 0.4)) - level
     assert rolls[-1] == pytest.approx(5.0, abs=0.5)
     assert rolls.max() < 5.5
-    assert np.argmax(rolls > 4.5) * 0.004 < 0.2
+    assert np.argmax(rolls > 4.5) * 0.01 < 0.2
 
 
 def test_companion_lost_holds_then_lands(sim):
