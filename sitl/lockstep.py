@@ -22,10 +22,12 @@ from companion.airframe import Airframe, load_airframe
 from companion.errors import VegError
 from companion.link import dialect
 from companion.link.framing import Codec, FrameScanner
+from sitl.faults import FaultInjector
 from sitl.firmware import MODES, Firmware, SensorSample
 from sitl.rigid_body import BodyState, RigidBody, quat_to_euler
 from sitl.rotors import Rotors
 from sitl.sensors import Baro, Battery, Imu
+from sitl.wind import DrydenWind
 
 PHYSICS_HZ = 1000
 FW_HZ = 100  # the firmware's FC_LOOP_HZ
@@ -42,6 +44,15 @@ class ReferenceVehicle:
         self.rotors = Rotors(af)
         self.ext_force_w = np.zeros(3)
         self.ext_torque_b = np.zeros(3)
+
+    @property
+    def wind_ned(self) -> np.ndarray:
+        """Wind velocity (NED)."""
+        return self.body.wind_ned
+
+    @wind_ned.setter
+    def wind_ned(self, v) -> None:
+        self.body.wind_ned = np.asarray(v, dtype=float)
 
     @property
     def state(self) -> BodyState:
@@ -119,6 +130,11 @@ class LockstepConfig:
     params: dict[str, float] = field(default_factory=dict)
     backend: str = "reference"  # "reference" (NumPy) or "pybullet"
     gui: bool = False
+    wind_m_s: float = 0.0  # steady wind (plus Dryden turbulence when > 0)
+    wind_dir_rad: float = 0.0  # direction the wind blows towards, from north
+    turbulence: bool = True
+    faults: list = field(default_factory=list)  # sitl.faults.Fault
+    decode_fc_output: bool = True  # parse what the FC sends (tests); off for pure speed
 
 
 class Lockstep:
@@ -156,6 +172,13 @@ class Lockstep:
         self._next_hb_us = 0
         self._mocap_queue: list[tuple[int, bytes]] = []
         self.ticks_hook: list[Callable[[Lockstep], None]] = []
+        self.esc_telemetry_enabled = self.cfg.esc_telemetry
+        self.wind = DrydenWind(np.random.default_rng(self.cfg.seed + 7919), self.cfg.wind_m_s,
+                               self.cfg.wind_dir_rad, dt_s=1.0 / FW_HZ,
+                               turbulence=self.cfg.turbulence)
+        self.faults = FaultInjector(list(self.cfg.faults))
+        if self.cfg.faults:
+            self.ticks_hook.append(self.faults)
 
     # ---- time ----
     @property
@@ -173,6 +196,8 @@ class Lockstep:
         dt = 1.0 / PHYSICS_HZ
         n = PHYSICS_HZ // FW_HZ
         self._firmware_step()
+        if self.cfg.wind_m_s > 0:
+            self.vehicle.wind_ned = self.wind.step()
         vehicle, u = self.vehicle, self.u
         for _ in range(n):
             vehicle.step(u, dt)
@@ -201,7 +226,7 @@ class Lockstep:
             baro_pa=self._last_baro_pa,
             battery_v=self.voltage_v,
             battery_a=self.current_a,
-            esc_rpm=self.vehicle.rotors.rpm() if self.cfg.esc_telemetry else None,
+            esc_rpm=self.vehicle.rotors.rpm() if self.esc_telemetry_enabled else None,
             imu_ok=self.imu_ok,
             baro_ok=self.baro_ok and baro_new,
             battery_ok=True,
@@ -210,7 +235,12 @@ class Lockstep:
         self.rx_pending.clear()
         self.u, tx = self.fw.step(sample, rx)
         if tx:
-            self.messages.extend(self.scanner.feed(tx))
+            self.fc_tx(tx)
+
+    def fc_tx(self, data: bytes) -> None:
+        """What the FC's UART sent this step (the bridge overrides this to forward it)."""
+        if self.cfg.decode_fc_output:
+            self.messages.extend(self.scanner.feed(data))
 
     def _companion_traffic(self) -> None:
         mav = self.mav

@@ -93,13 +93,14 @@ class RigidBody:
         self.d_rot = np.array([rot["x"], rot["y"], rot["z"]])
         self.s = state or BodyState()
         self.contact_impulses = 0
+        self.wind_ned = np.zeros(3)
 
     def step(self, force_b: np.ndarray, torque_b: np.ndarray, dt: float,
              ext_force_w: np.ndarray | None = None) -> None:
         """Advance by ``dt`` under body force/torque (FRD) and an optional world force (NED)."""
         s = self.s
         R = quat_to_rot(s.q)
-        v_body = R.T @ s.vel_m_s
+        v_body = R.T @ (s.vel_m_s - self.wind_ned)  # drag acts on the air-relative velocity
         drag_w = R @ (-self.d_lin * v_body)
         f_w = R @ force_b + np.array([0.0, 0.0, self.m * self.g]) + drag_w
         if ext_force_w is not None:
