@@ -40,7 +40,9 @@ class DrydenWind:
                  altitude_m: float = 2.0, airspeed_m_s: float | None = None) -> None:
         self.rng = rng
         self.dt = dt_s
-        self.mean = mean_speed_m_s * np.array([math.cos(direction_rad), math.sin(direction_rad), 0.0])
+        self.mean = mean_speed_m_s * np.array(
+            [math.cos(direction_rad), math.sin(direction_rad), 0.0]
+        )
         self.turbulence = turbulence and mean_speed_m_s > 0
         self.direction = direction_rad
         self._filters = []
@@ -75,7 +77,8 @@ class DrydenWind:
         a, b, c, d = scipy.signal.tf2ss(num, den)
         ad, bd, cd, dd, _ = scipy.signal.cont2discrete((a, b, c, d), self.dt, method="zoh")
         # white noise of unit PSD sampled at dt has variance 1/dt
-        return ad, bd.ravel() / math.sqrt(self.dt), cd.ravel(), float(dd.ravel()[0]) / math.sqrt(self.dt)
+        root_dt = math.sqrt(self.dt)
+        return ad, bd.ravel() / root_dt, cd.ravel(), float(dd.ravel()[0]) / root_dt
 
     def step(self) -> np.ndarray:
         """Advance by dt; return the wind velocity (NED, m/s)."""
