@@ -92,8 +92,15 @@ def make_vehicle(cfg: LockstepConfig, af: Airframe):
     if cfg.backend == "pybullet":
         from sitl.vehicle import PybulletVehicle
 
+        world = None
         start = cfg.initial_state.pos_m if cfg.initial_state is not None else (0.0, 0.0, 0.0)
-        return PybulletVehicle(af, start, gui=cfg.gui)
+        yaw = 0.0
+        if cfg.world is not None:
+            from sitl.worlds import make_world
+
+            world = make_world(cfg.world, cfg.seed)
+            start, yaw = (world.start[0], world.start[1], 0.0), world.start[2]
+        return PybulletVehicle(af, start, yaw, gui=cfg.gui, world=world)
     raise VegError(f"unknown physics backend {cfg.backend!r}; valid: {', '.join(BACKENDS)}")
 
 
@@ -134,6 +141,7 @@ class LockstepConfig:
     wind_dir_rad: float = 0.0  # direction the wind blows towards, from north
     turbulence: bool = True
     faults: list = field(default_factory=list)  # sitl.faults.Fault
+    world: str | None = None  # sitl.worlds name (pybullet backend); None: a flat ground
     decode_fc_output: bool = True  # parse what the FC sends (tests); off for pure speed
 
 

@@ -149,6 +149,35 @@ def _cmd_fw_flash(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sim(args: argparse.Namespace) -> int:
+    import json
+    import math
+    from datetime import UTC, datetime
+    from pathlib import Path
+
+    from sitl.faults import parse_faults
+    from sitl.session import SessionConfig, SimSession
+
+    speed = math.inf if args.speed == "max" else float(args.speed)
+    if not speed > 0:
+        raise VegError(f"--speed {args.speed!r}: give a positive number or 'max'")
+    out = Path(args.out) if args.out else Path("results/sim") / datetime.now(UTC).strftime(
+        "%Y%m%dT%H%M%SZ")
+    cfg = SessionConfig(world=args.world, seed=args.seed, mocap=args.mocap, wind_m_s=args.wind,
+                        faults=parse_faults(args.fault) if args.fault else [], speed=speed,
+                        fc=args.fc, gui=args.gui, out_dir=out,
+                        duration_s=args.duration if args.duration > 0 else math.inf)
+    session = SimSession(cfg)
+    print(f"veg sim: world {cfg.world} (seed {cfg.seed}), FC UART on {cfg.fc}, "
+          f"speed {args.speed}, ground truth in {out}", flush=True)
+    try:
+        summary = session.run()
+    finally:
+        session.close()
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every working verb."""
     from companion import bench
@@ -204,6 +233,21 @@ def build_parser() -> argparse.ArgumentParser:
                     help="optiboot (115200 baud, default) or old ATmegaBOOT (57600)")
     fl.add_argument("--dry-run", action="store_true", help="print the avrdude command only")
     fl.set_defaults(func=_cmd_fw_flash)
+
+    p = sub.add_parser("sim", help="run the pybullet simulator with the real firmware (FC on TCP)")
+    p.add_argument("--world", default="maze", help="maze, field or hall (default maze)")
+    p.add_argument("--seed", type=int, default=0, help="world and noise seed (default 0)")
+    p.add_argument("--mocap", action="store_true",
+                   help="feed ground-truth VISION_POSITION_ESTIMATE")
+    p.add_argument("--wind", type=float, default=0.0, help="steady wind m/s (+ Dryden turbulence)")
+    p.add_argument("--fault", default="", help="e.g. motor=2,at=20,thrust=0 (';' for several)")
+    p.add_argument("--speed", default="1", help="real-time factor, or 'max' (default 1)")
+    p.add_argument("--duration", type=float, default=0.0,
+                   help="simulated seconds (0: until Ctrl-C)")
+    p.add_argument("--fc", default="tcpin:0.0.0.0:5760", help="where the FC's UART listens")
+    p.add_argument("--gui", action="store_true", help="open pybullet's GUI")
+    p.add_argument("--out", default="", help="output folder (default results/sim/<time>)")
+    p.set_defaults(func=_cmd_sim)
 
     p = sub.add_parser("link", help="MAVLink link tools")
     lsub = p.add_subparsers(dest="action", metavar="ACTION")

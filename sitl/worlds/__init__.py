@@ -72,13 +72,13 @@ class World:
 
     def occupancy(self, resolution_m: float = 0.1) -> np.ndarray:
         """Ground-truth 2-D occupancy (True = wall) at ``resolution_m`` over ``size_m``."""
-        n = int(math.ceil(self.size_m[0] / resolution_m))
-        e = int(math.ceil(self.size_m[1] / resolution_m))
+        n = math.ceil(self.size_m[0] / resolution_m)
+        e = math.ceil(self.size_m[1] / resolution_m)
         grid = np.zeros((n, e), dtype=bool)
         for w in self.walls:
             (cx, cy, _), (hx, hy, _) = w.center, w.half
-            i0, i1 = int((cx - hx) / resolution_m), int(math.ceil((cx + hx) / resolution_m))
-            j0, j1 = int((cy - hy) / resolution_m), int(math.ceil((cy + hy) / resolution_m))
+            i0, i1 = int((cx - hx) / resolution_m), math.ceil((cx + hx) / resolution_m)
+            j0, j1 = int((cy - hy) / resolution_m), math.ceil((cy + hy) / resolution_m)
             grid[max(i0, 0):max(i1, 0), max(j0, 0):max(j1, 0)] = True
         return grid
 

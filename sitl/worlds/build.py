@@ -19,11 +19,11 @@ COLORS = {
 SKIN = (0.87, 0.68, 0.55, 1)
 
 
-def make_texture(seed: int, size: int = 256, kind: str = "wall") -> np.ndarray:
+def make_texture(seed: int, size: int = 512, kind: str = "wall") -> np.ndarray:
     """A seeded RGB texture rich in corners: value noise at several scales, stripes, blobs."""
     rng = np.random.default_rng(seed)
     img = np.zeros((size, size), dtype=np.float32)
-    for octave, weight in ((8, 0.5), (32, 0.3), (128, 0.2)):
+    for octave, weight in ((16, 0.45), (64, 0.35), (256, 0.2)):
         small = rng.random((octave, octave)).astype(np.float32)
         img += weight * cv2.resize(small, (size, size), interpolation=cv2.INTER_CUBIC)
     img = (img - img.min()) / max(float(np.ptp(img)), 1e-6)
@@ -31,9 +31,9 @@ def make_texture(seed: int, size: int = 256, kind: str = "wall") -> np.ndarray:
     out = cv2.cvtColor(out, cv2.COLOR_GRAY2BGR)
     tint = rng.uniform(0.6, 1.0, 3) if kind == "wall" else np.array([0.55, 0.65, 0.5])
     out = (out * tint).astype(np.uint8)
-    for _ in range(12 if kind == "wall" else 25):  # high-contrast marks: corners to track
+    for _ in range(120 if kind == "wall" else 60):  # high-contrast marks: corners to track
         x, y = rng.integers(0, size, 2)
-        r = int(rng.integers(4, 20))
+        r = int(rng.integers(6, 28))
         color = tuple(int(v) for v in rng.integers(0, 255, 3))
         if rng.random() < 0.5:
             cv2.rectangle(out, (int(x), int(y)), (int(x) + r, int(y) + r), color, -1)
