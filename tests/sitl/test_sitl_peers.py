@@ -1,0 +1,115 @@
+"""Real MAVLink peers against `veg sim` over TCP, as ArduPilot SITL is used: a pymavlink
+script and MAVProxy connect, read parameters, arm and disarm."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture
+def sim_tcp(tmp_path):
+    port = _free_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "companion.cli.main", "sim", "--world", "field", "--seed", "1",
+         "--mocap", "--speed", "1", "--duration", "90", "--fc", f"tcpin:127.0.0.1:{port}",
+         "--out", str(tmp_path / "run")],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=REPO,
+    )
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                break
+        time.sleep(0.2)
+    yield port, tmp_path / "run"
+    proc.terminate()
+    proc.wait(timeout=20)
+
+
+def test_pymavlink_reads_params_arms_and_disarms(sim_tcp):
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    port, run_dir = sim_tcp
+    m = mavutil.mavlink_connection(f"tcp:127.0.0.1:{port}", source_system=255)
+    hb = m.wait_heartbeat(timeout=20)
+    assert hb is not None and hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4
+    m.mav.param_request_list_send(m.target_system, m.target_component)
+    names = set()
+    deadline = time.monotonic() + 15
+    count = None
+    while time.monotonic() < deadline and (count is None or len(names) < count):
+        msg = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=1)
+        if msg:
+            names.add(msg.param_id)
+            count = msg.param_count
+    assert count and len(names) == count and "ATT_CTRL" in names
+    m.mav.param_set_send(m.target_system, m.target_component, b"LAND_SPEED", 0.6,
+                         mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    echo = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=5,
+                        condition="PARAM_VALUE.param_id=='LAND_SPEED'")
+    assert echo is not None and abs(echo.param_value - 0.6) < 1e-6
+    time.sleep(2.0)  # attitude settled and mocap position fresh
+
+    def command(cmd, *params):
+        p = list(params) + [0] * (7 - len(params))
+        m.mav.command_long_send(m.target_system, m.target_component, cmd, 0, *p)
+        ack = m.recv_match(type="COMMAND_ACK", blocking=True, timeout=5,
+                           condition=f"COMMAND_ACK.command=={cmd}")
+        return None if ack is None else ack.result
+
+    assert command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    hb = m.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
+    assert hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    assert command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0) == 0
+    m.close()
+    assert (run_dir / "groundtruth.csv").is_file()
+
+
+MAVPROXY_VENV = REPO / ".venv-mavproxy"
+
+
+def _mavproxy() -> Path:
+    """MAVProxy in its own venv (it pulls in opencv-python, which clashes with the
+    project's opencv-python-headless)."""
+    exe = MAVPROXY_VENV / "bin" / "mavproxy.py"
+    if not exe.is_file():
+        subprocess.run([sys.executable, "-m", "venv", str(MAVPROXY_VENV)], check=True)
+        subprocess.run([str(MAVPROXY_VENV / "bin" / "pip"), "install", "-q",
+                        "--disable-pip-version-check", "MAVProxy>=1.8"], check=True,
+                       timeout=900)
+    return exe
+
+
+def test_mavproxy_connects_fetches_params_arms(sim_tcp):
+    port, _ = sim_tcp
+    exe = _mavproxy()
+    env = {**os.environ, "MAVLINK20": "1"}
+    # MAVProxy runs until stopped: give it its commands, read its output, then stop it
+    p = subprocess.Popen(
+        [str(exe), f"--master=tcp:127.0.0.1:{port}", "--non-interactive",
+         "--cmd=param fetch; arm throttle", f"--state-basedir={MAVPROXY_VENV}"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
+    )
+    time.sleep(25)
+    p.terminate()
+    out, _ = p.communicate(timeout=20)
+    assert "Received" in out and "parameters" in out, out[-3000:]
+    assert "ARMED" in out, out[-3000:]
