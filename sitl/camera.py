@@ -146,3 +146,45 @@ class CameraWorker:
         self._proc.join(timeout=5)
         if self._proc.is_alive():
             self._proc.kill()
+
+
+class CameraPool:
+    """Several render workers used round-robin, so frames render in parallel (one per core).
+
+    Frames come back in request order; :meth:`frame` blocks for the oldest one.
+    """
+
+    def __init__(self, world_name: str, seed: int, model: CameraModel | None = None,
+                 workers: int = 2) -> None:
+        self.model = model or CameraModel()
+        self.workers = [CameraWorker(world_name, seed, self.model) for _ in range(workers)]
+        self._next = 0
+        self._pending: list[CameraWorker] = []
+
+    def request(self, t_s: float, pos_ned: np.ndarray, q_ned_frd: np.ndarray) -> bool:
+        """Queue a frame on the next free worker; False when all are busy (frame dropped)."""
+        for k in range(len(self.workers)):
+            w = self.workers[(self._next + k) % len(self.workers)]
+            if not w.busy:
+                w.request(t_s, pos_ned, q_ned_frd)
+                self._pending.append(w)
+                self._next = (self._next + k + 1) % len(self.workers)
+                return True
+        return False
+
+    @property
+    def in_flight(self) -> int:
+        """Frames requested and not yet collected."""
+        return len(self._pending)
+
+    def frame(self, timeout_s: float = 10.0) -> tuple[float, np.ndarray] | None:
+        """The oldest requested frame (blocking up to ``timeout_s``)."""
+        if not self._pending:
+            return None
+        w = self._pending.pop(0)
+        return w.poll(timeout_s)
+
+    def close(self) -> None:
+        """Stop every worker."""
+        for w in self.workers:
+            w.close()

@@ -11,6 +11,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "companion.bench.firmware_bench",
         "AVR flash, static RAM and CPU cycles per control step (simavr)",
     ),
+    "sitl": (
+        "companion.bench.sitl_bench",
+        "simulator real-time factor without and with the camera (640x480, 320x240)",
+    ),
     "link": (
         "companion.bench.link_bench",
         "link layer msgs/s and latency over codec, in-process, UDP, TCP and pty serial",
