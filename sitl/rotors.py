@@ -94,6 +94,25 @@ class Rotors:
         kf, k = self.kf, self.faults.thrust_scale
         return [kf * w * w * float(k[i]) for i, w in enumerate(self._w)]
 
+    def step_wrench_flu(self, u_cmd, dt: float, pos_flu) -> tuple[float, float, float, float]:
+        """Advance the motors and return (total thrust, torque x, y, z) in body FLU.
+
+        The four hub forces (0, 0, T_i) at r_i are summed into one force at the centre of mass
+        and the torque sum r_i x F_i = (y_i T_i, -x_i T_i, 0), plus the drag torques (FLU z is
+        minus FRD z): the same rigid-body load in one call instead of five.
+        """
+        self.step(u_cmd, dt)
+        kf, km, k = self.kf, self.km, self.faults.thrust_scale
+        total = tx = ty = tz = 0.0
+        for i, w in enumerate(self._w):
+            w2 = w * w * float(k[i])
+            t = kf * w2
+            total += t
+            tx += pos_flu[i][1] * t
+            ty -= pos_flu[i][0] * t
+            tz -= float(SPIN[i]) * km * w2
+        return total, tx, ty, tz
+
     def yaw_torque_nm(self) -> float:
         """Sum of the rotors' drag torques about body z (FRD) [N m]."""
         km, k = self.km, self.faults.thrust_scale

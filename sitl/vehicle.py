@@ -22,6 +22,7 @@ from sitl.rotors import Rotors
 BODY_HALF_EXTENTS_M = (0.16, 0.16, 0.035)  # frame + arms as one box (collision and visual)
 HARD_CONTACT_M_S = 0.5  # a touchdown faster than this counts as a hard contact
 MOTOR_EFFICIENCY = 0.7
+READ_EVERY = 5  # physics steps between state reads (see step)
 
 
 class PybulletVehicle:
@@ -84,7 +85,10 @@ class PybulletVehicle:
         )
         self._state = BodyState()
         self._vel = (0.0, 0.0, 0.0)
-        self._contact_check = 0
+        self._steps = 0
+        self._since_read = 0.0
+        self._drag_flu = (0.0, 0.0, 0.0)
+        self._damp_flu = (0.0, 0.0, 0.0)
         self._in_contact = False
         self._read_state(0.001)
         self._acc = (0.0, 0.0, 0.0)
@@ -120,42 +124,50 @@ class PybulletVehicle:
     def step(self, u: np.ndarray, dt: float) -> None:
         """Advance by ``dt`` (the pybullet time step) under motor commands ``u``.
 
-        Plain floats in ENU/FLU on the hot path; NED/FRD only when the state is read.
+        Rotors and their forces every step (1 kHz); the body state is read back, and drag
+        and damping recomputed from it, every READ_EVERY steps (200 Hz: they change slowly;
+        the accelerometer sees the velocity change over that interval, much as the
+        MPU-9250's 92 Hz low-pass would). Plain floats in ENU/FLU on this path.
         """
         c = self.client
         b = self.body_id
         r = self.rotors
-        r.step(u, dt)
-        thrust = r.thrust_list()
-        for k in range(4):
-            pb.applyExternalForce(b, -1, (0.0, 0.0, thrust[k]), self.rotor_pos_flu[k],
-                                  pb.LINK_FRAME, physicsClientId=c)
+        thrust, tx, ty, tz = r.step_wrench_flu(u, dt, self.rotor_pos_flu)
+        f = self._drag_flu
+        pb.applyExternalForce(b, -1, (f[0], f[1], f[2] + thrust), (0.0, 0.0, 0.0),
+                              pb.LINK_FRAME, physicsClientId=c)
+        d = self._damp_flu
+        pb.applyExternalTorque(b, -1, (d[0] + tx, d[1] + ty, d[2] + tz), pb.LINK_FRAME,
+                               physicsClientId=c)
+        pb.stepSimulation(physicsClientId=c)
+        self._steps += 1
+        self._since_read += dt
+        if self._steps % READ_EVERY == 0:
+            vz_before = -self._vel[2]
+            self._read_state(self._since_read)
+            self._since_read = 0.0
+            self._update_drag()
+            self._contacts(vz_before)
+
+    def _update_drag(self) -> None:
         m = pb.getMatrixFromQuaternion(self._orn)  # body FLU -> world ENU, row-major
         we = self._wind_enu
         va = (self._vel[0] - we[0], self._vel[1] - we[1], self._vel[2] - we[2])
         # air velocity and body rates in body FLU: R^T v
-        vb = [m[0] * va[0] + m[3] * va[1] + m[6] * va[2],
+        vb = (m[0] * va[0] + m[3] * va[1] + m[6] * va[2],
               m[1] * va[0] + m[4] * va[1] + m[7] * va[2],
-              m[2] * va[0] + m[5] * va[1] + m[8] * va[2]]
+              m[2] * va[0] + m[5] * va[1] + m[8] * va[2])
         w = self._ang
-        wb = [m[0] * w[0] + m[3] * w[1] + m[6] * w[2],
+        wb = (m[0] * w[0] + m[3] * w[1] + m[6] * w[2],
               m[1] * w[0] + m[4] * w[1] + m[7] * w[2],
-              m[2] * w[0] + m[5] * w[1] + m[8] * w[2]]
+              m[2] * w[0] + m[5] * w[1] + m[8] * w[2])
         dl, dr = self.d_lin, self.d_rot
         ef = self._ext_force_flu_body(m)
-        drag = (-dl[0] * vb[0] + ef[0], -dl[1] * vb[1] + ef[1], -dl[2] * vb[2] + ef[2])
-        pb.applyExternalForce(b, -1, drag, (0.0, 0.0, 0.0), pb.LINK_FRAME, physicsClientId=c)
+        self._drag_flu = (-dl[0] * vb[0] + ef[0], -dl[1] * vb[1] + ef[1],
+                          -dl[2] * vb[2] + ef[2])
         et = self.ext_torque_b  # FRD
-        yaw_frd = r.yaw_torque_nm()
-        # FLU torque = (x, -y, -z) of the FRD torque; the rotational damping acts in FLU directly
-        tau = (-dr[0] * wb[0] + float(et[0]),
-               -dr[1] * wb[1] - float(et[1]),
-               -dr[2] * wb[2] - (yaw_frd + float(et[2])))
-        pb.applyExternalTorque(b, -1, tau, pb.LINK_FRAME, physicsClientId=c)
-        pb.stepSimulation(physicsClientId=c)
-        vz_before = -self._vel[2]
-        self._read_state(dt)
-        self._contacts(vz_before)
+        self._damp_flu = (-dr[0] * wb[0] + float(et[0]), -dr[1] * wb[1] - float(et[1]),
+                          -dr[2] * wb[2] - float(et[2]))
 
     def _ext_force_flu_body(self, m) -> tuple[float, float, float]:
         f = self.ext_force_w
@@ -176,9 +188,6 @@ class PybulletVehicle:
         self._wind_enu = tuple(frames.ned_to_enu(np.asarray(v, dtype=float)).tolist())
 
     def _contacts(self, vz_before: float) -> None:
-        self._contact_check += 1
-        if self._contact_check % 5:
-            return
         pts = pb.getContactPoints(bodyA=self.body_id, physicsClientId=self.client)
         touching = bool(pts)
         if touching and not self._in_contact:

@@ -17,6 +17,7 @@ COLORS = {
     "cell phone": [(0.05, 0.05, 0.05, 1)],
 }
 SKIN = (0.87, 0.68, 0.55, 1)
+WALL_TEXTURES = 4
 
 
 def make_texture(seed: int, size: int = 512, kind: str = "wall") -> np.ndarray:
@@ -101,10 +102,22 @@ def build_world(world, client: int) -> tuple[int, ...]:
     floor = _box(client, (n / 2, e / 2, 0.05), (n / 2 + margin, e / 2 + margin, 0.05),
                  texture=floor_tex)
     ground = [floor]
+    # The walls are a few compound bodies (one per texture) rather than one body each: every
+    # body, even a visual-only one, costs pybullet time in each step (measured: ~0.25 us).
+    groups: dict[int, list] = {}
     for i, w in enumerate(world.walls):
-        tex = _texture_id(client, world.seed * 1000 + (i % 8), "wall")
-        hx, hy, hz = w.half
-        _box(client, w.center, (hx, hy, hz), texture=tex)  # yaw 0: hx north, hy east
+        groups.setdefault(i % WALL_TEXTURES, []).append(w)
+    for g, walls in groups.items():
+        halves = [np.abs(frames.ned_to_enu(np.array(w.half))).tolist() for w in walls]
+        centers = [frames.ned_to_enu(np.array(w.center)).tolist() for w in walls]
+        col = pb.createCollisionShapeArray([pb.GEOM_BOX] * len(walls), halfExtents=halves,
+                                           collisionFramePositions=centers,
+                                           physicsClientId=client)
+        vis = pb.createVisualShapeArray([pb.GEOM_BOX] * len(walls), halfExtents=halves,
+                                        visualFramePositions=centers, physicsClientId=client)
+        body = pb.createMultiBody(0, col, vis, [0, 0, 0], physicsClientId=client)
+        tex = _texture_id(client, world.seed * 1000 + g, "wall")
+        pb.changeVisualShape(body, -1, textureUniqueId=tex, physicsClientId=client)
     for pad in world.pads:
         ground.append(_box(client, (pad.center[0], pad.center[1], -0.005),
                            (pad.half_size_m, pad.half_size_m, 0.005), (1.0, 0.5, 0.0, 1)))
