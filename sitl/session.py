@@ -18,8 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
+from companion.airframe import load_airframe
 from companion.errors import VegError
-from companion.link.transports import Transport, open_transport
+from companion.link.framing import Codec
+from companion.link.transports import Transport, open_transport, register_inproc
 from sitl.faults import Fault
 from sitl.lockstep import FW_HZ, Lockstep, LockstepConfig
 from sitl.rigid_body import quat_to_euler
@@ -27,6 +29,10 @@ from sitl.rigid_body import quat_to_euler
 GT_COLUMNS = ["t_s", "n_m", "e_m", "d_m", "vn_m_s", "ve_m_s", "vd_m_s", "roll_rad", "pitch_rad",
               "yaw_rad", "p_rad_s", "q_rad_s", "r_rad_s", "w0_rad_s", "w1_rad_s", "w2_rad_s",
               "w3_rad_s", "mode", "armed", "faults"]
+
+
+#: Source component of the simulator's SYSTEM_TIME (MAV_COMP_ID_SYSTEM_CONTROL).
+SIM_CLOCK_COMP_ID = 250
 
 
 class SimError(VegError):
@@ -47,6 +53,7 @@ class SessionConfig:
     gui: bool = False
     out_dir: Path = Path("results/sim/run")
     duration_s: float = math.inf
+    airframe: str = "veg_quad"
 
 
 class GroundTruthWriter:
@@ -88,13 +95,20 @@ class SimSession:
         from sitl.worlds import make_world
 
         make_world(cfg.world, cfg.seed)  # validates the name before anything starts
-        self.link: Transport = open_transport(cfg.fc)
+        load_airframe(cfg.airframe)
+        if cfg.fc.startswith("inproc:"):
+            # the companion in this process opens the same name and gets the other end
+            self.link: Transport = register_inproc(cfg.fc.split(":", 1)[1])
+        else:
+            self.link = open_transport(cfg.fc)
         self.sim = Lockstep(LockstepConfig(
             seed=cfg.seed, backend="pybullet", world=cfg.world, gui=cfg.gui, mocap=cfg.mocap,
             heartbeat=False, wind_m_s=cfg.wind_m_s, faults=list(cfg.faults),
-            decode_fc_output=False,
+            decode_fc_output=False, airframe=cfg.airframe,
         ))
         self.sim.fc_tx = self.link.write  # the FC's UART goes straight out on the socket
+        self._clock_codec = Codec(1, SIM_CLOCK_COMP_ID)
+        self._next_clock_s = 0.0
         self.gt = GroundTruthWriter(cfg.out_dir / "groundtruth.csv")
         self.wall_s = 0.0
 
@@ -121,6 +135,7 @@ class SimSession:
                 except Exception as err:  # the firmware library or physics failed
                     raise SimError(f"simulation failed at t={sim.t_s:.3f} s: {err}") from err
                 self._check()
+                self._publish_clock()
                 n += 1
                 if n % steps_per_gt == 0:
                     self.gt.write(sim)
@@ -136,6 +151,14 @@ class SimSession:
             self.wall_s = time.monotonic() - t0
             self.gt.close()
         return self.summary()
+
+    def _publish_clock(self) -> None:
+        """SYSTEM_TIME at 1 Hz with the simulation clock (the FC's TIMESYNC answers in it too)."""
+        if self.sim.t_s < self._next_clock_s:
+            return
+        self._next_clock_s += 1.0
+        msg = self.sim.mav.MAVLink_system_time_message(0, int(self.sim.t_s * 1000))
+        self.link.write(self._clock_codec.pack(msg))
 
     def summary(self) -> dict:
         """What ran: times, real-time factor, final pose, faults, ground-truth file."""

@@ -156,7 +156,14 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from sitl.faults import parse_faults
+    from sitl.scenario import load_scenario
     from sitl.session import SessionConfig, SimSession
+
+    if args.scenario:  # a scenario file sets what the options would
+        sc = load_scenario(args.scenario)
+        args.world, args.seed, args.mocap, args.wind = sc.world, sc.seed, sc.mocap, sc.wind_m_s
+        args.duration, args.airframe = sc.duration_s, sc.airframe
+        args.fault = ";".join(sc.faults)
 
     speed = math.inf if args.speed == "max" else float(args.speed)
     if not speed > 0:
@@ -165,7 +172,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         "%Y%m%dT%H%M%SZ")
     cfg = SessionConfig(world=args.world, seed=args.seed, mocap=args.mocap, wind_m_s=args.wind,
                         faults=parse_faults(args.fault) if args.fault else [], speed=speed,
-                        fc=args.fc, gui=args.gui, out_dir=out,
+                        fc=args.fc, gui=args.gui, out_dir=out, airframe=args.airframe,
                         duration_s=args.duration if args.duration > 0 else math.inf)
     session = SimSession(cfg)
     print(f"veg sim: world {cfg.world} (seed {cfg.seed}), FC UART on {cfg.fc}, "
@@ -247,6 +254,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fc", default="tcpin:0.0.0.0:5760", help="where the FC's UART listens")
     p.add_argument("--gui", action="store_true", help="open pybullet's GUI")
     p.add_argument("--out", default="", help="output folder (default results/sim/<time>)")
+    p.add_argument("--airframe", default="veg_quad", help="airframe name or YAML path")
+    p.add_argument("--scenario", default="", help="YAML scenario (world, seed, wind, faults...)")
     p.set_defaults(func=_cmd_sim)
 
     p = sub.add_parser("link", help="MAVLink link tools")
