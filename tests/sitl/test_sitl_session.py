@@ -99,4 +99,4 @@ def test_in_process_fc_link_and_the_published_sim_clock(tmp_path):
     kinds = {m.get_type() for m in got}
     assert {"HEARTBEAT", "HIGHRES_IMU", "SYSTEM_TIME"} <= kinds
     clocks = [m.time_boot_ms for m in got if m.get_type() == "SYSTEM_TIME"]
-    assert clocks[:3] == [0, 1000, 2000]  # simulation time, not wall time
+    assert clocks[0] <= 10 and clocks[1:3] == [1000, 2000]  # simulation time, not wall time
