@@ -320,11 +320,16 @@ class Lockstep:
         """Arm through MAVLink."""
         return self.command(self.mav.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196 if force else 0)
 
-    def goto(self, north: float, east: float, down: float, yaw: float = 0.0) -> None:
-        """One SET_POSITION_TARGET_LOCAL_NED (position + yaw)."""
+    def goto(self, north: float, east: float, down: float, yaw: float = 0.0,
+             vel: tuple[float, float, float] | None = None) -> None:
+        """One SET_POSITION_TARGET_LOCAL_NED (position + yaw, and velocity feed-forward)."""
         mask = 0b0000_1001_1111_1000  # use x, y, z and yaw only
+        v = (0.0, 0.0, 0.0)
+        if vel is not None:
+            mask = 0b0000_1001_1100_0000  # position, velocity and yaw
+            v = vel
         self.send(self.mav.MAVLink_set_position_target_local_ned_message(
-            0, 1, 1, self.mav.MAV_FRAME_LOCAL_NED, mask, north, east, down, 0, 0, 0, 0, 0, 0,
+            0, 1, 1, self.mav.MAV_FRAME_LOCAL_NED, mask, north, east, down, *v, 0, 0, 0,
             yaw, 0))
 
     def stream_target(self, north: float, east: float, down: float, seconds: float,

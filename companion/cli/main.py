@@ -18,9 +18,14 @@ EXIT_USAGE = 2
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    import math
+
     from companion import demo
 
-    return demo.run(duration_s=args.duration, gcs=args.gcs)
+    speed = math.inf if args.speed == "max" else float(args.speed)
+    if not speed > 0:
+        raise VegError(f"--speed {args.speed!r}: give a positive number or 'max'")
+    return demo.run(seed=args.seed, gcs=args.gcs, speed=speed)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -197,8 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="verb", metavar="VERB")
     sub.required = True
 
-    p = sub.add_parser("demo", help="run the main demo (foundation stage: link layer, no vehicle)")
-    p.add_argument("--duration", type=float, default=3.0, help="seconds to run (default 3)")
+    p = sub.add_parser("demo", help="run the main demo (stage: SITL flight of the real firmware)")
+    p.add_argument("--seed", type=int, default=0, help="maze seed (default 0)")
+    p.add_argument("--speed", default="max", help="real-time factor or 'max' (default max)")
     p.add_argument("--gcs", default="udpout:127.0.0.1:14550",
                    help="ground-station endpoint (default udpout:127.0.0.1:14550)")
     p.set_defaults(func=_cmd_demo)

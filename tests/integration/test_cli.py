@@ -83,18 +83,22 @@ def test_bench_link_quick_writes_design_json(tmp_path):
 
 
 @pytest.mark.slow
-def test_demo_runs_and_reports_heartbeats(tmp_path):
+@pytest.mark.sitl
+def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as gcs:
         gcs.bind(("127.0.0.1", 0))
-        gcs.settimeout(5)
+        gcs.settimeout(30)
         port = gcs.getsockname()[1]
         proc = subprocess.Popen(
-            [*VEG, "demo", "--duration", "3", "--gcs", f"udpout:127.0.0.1:{port}"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            [*VEG, "demo", "--gcs", f"udpout:127.0.0.1:{port}"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
         )
         data, _ = gcs.recvfrom(4096)  # a ground station on the GCS port hears the vehicle
-        out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 0, err
+        out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, out + err
     assert data[0] == 0xFD
-    assert "foundation stage" in out
-    assert "heartbeats from all three components arrived" in out
+    assert "touched down and disarmed" in out and "Stubbed at this stage" in out
+    (summary,) = (tmp_path / "results" / "demo").glob("*/summary.json")
+    doc = json.loads(summary.read_text())
+    assert doc["ok"] and doc["distance_m"] > 2.0 and doc["path_deviation_max_m"] < 0.3
+    assert (summary.parent / "flight.png").stat().st_size > 10_000
