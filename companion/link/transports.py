@@ -243,6 +243,21 @@ class _StreamQueue:
         return True
 
 
+def _recv_all(sock: socket.socket) -> tuple[bytes, bool]:
+    """Everything a non-blocking stream socket holds now, and whether the peer is still there."""
+    chunks = []
+    while True:
+        try:
+            data = sock.recv(65536)
+        except (BlockingIOError, InterruptedError):
+            return b"".join(chunks), True
+        except OSError:
+            return b"".join(chunks), False
+        if not data:  # orderly shutdown by the peer
+            return b"".join(chunks), False
+        chunks.append(data)
+
+
 class TcpClientTransport(Transport):
     """TCP client (``tcp:HOST:PORT``) that reconnects when the server goes away and returns."""
 
@@ -288,20 +303,10 @@ class TcpClientTransport(Transport):
             if not self._is_up:
                 return b""
         assert self.sock is not None
-        chunks = []
-        while True:
-            try:
-                data = self.sock.recv(65536)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                self._drop()
-                break
-            if not data:  # orderly shutdown by the peer
-                self._drop()
-                break
-            chunks.append(data)
-        return b"".join(chunks)
+        data, alive = _recv_all(self.sock)
+        if not alive:
+            self._drop()
+        return data
 
     def write(self, data: bytes) -> None:
         if not self._is_up:
@@ -365,19 +370,8 @@ class TcpServerTransport(Transport):
         chunks = []
         alive = []
         for sock, queue in self.clients:
-            keep = True
-            while True:
-                try:
-                    data = sock.recv(65536)
-                except (BlockingIOError, InterruptedError):
-                    break
-                except OSError:
-                    keep = False
-                    break
-                if not data:
-                    keep = False
-                    break
-                chunks.append(data)
+            data, keep = _recv_all(sock)
+            chunks.append(data)
             if keep:
                 alive.append((sock, queue))
             else:
