@@ -44,7 +44,7 @@ def test_every_world_builds_in_pybullet(name):
     cid = pb.connect(pb.DIRECT)
     try:
         w.build(cid)
-        assert pb.getNumBodies(physicsClientId=cid) > len(w.walls)
+        assert pb.getNumBodies(physicsClientId=cid) > len(w.objects)  # walls are compounds
     finally:
         pb.disconnect(cid)
     classes = {o.cls for o in w.objects}
