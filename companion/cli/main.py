@@ -190,6 +190,46 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_companion(args: argparse.Namespace) -> int:
+    import json
+    import time
+    from pathlib import Path
+
+    from companion.link.link import MavLink
+    from companion.link.timesync import TimeSync
+    from companion.node import CompanionNode
+    from companion.runtime.component import WallClock
+    from companion.runtime.heartbeat import Heartbeat
+
+    links = {"fc": MavLink(args.fc)}
+    for i, conn in enumerate(args.gcs):
+        links[f"gcs{i}" if len(args.gcs) > 1 else "gcs"] = MavLink(conn)
+    if args.api:
+        links["api"] = MavLink(args.api)
+    comps = [Heartbeat(1, 191), Heartbeat(1, 197), Heartbeat(1, 100), TimeSync(1, 191)]
+    clock = WallClock()
+    node = CompanionNode(clock, comps, links, Path(args.tlog_dir) if args.tlog_dir else None)
+    print(f"veg companion: FC {args.fc}, GCS {', '.join(args.gcs) or '-'}, "
+          f"API {args.api or '-'}", flush=True)
+    next_status = 5.0
+    try:
+        while args.duration <= 0 or clock.now_s() < args.duration:
+            node.tick()
+            if clock.now_s() >= next_status:
+                next_status += 5.0
+                print(json.dumps({"t_s": round(clock.now_s(), 1), "links": {
+                    k: {f: v[f] for f in ("rx_msgs", "tx_msgs", "bad_crc", "dropped_bytes",
+                                          "no_route")} for k, v in node.router.stats().items()
+                }}), flush=True)
+            time.sleep(0.002)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        print(json.dumps({"final": node.router.stats()}, default=str), flush=True)
+        node.close()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every working verb."""
     from companion import bench
@@ -264,6 +304,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="", help="YAML scenario (world, seed, wind, faults...)")
     p.set_defaults(func=_cmd_sim)
 
+    p = sub.add_parser("companion", help="run the companion: MAVLink router and components")
+    p.add_argument("--fc", required=True,
+                   help="FC link, e.g. /dev/serial0,500000 or tcp:127.0.0.1:5760 (SITL)")
+    p.add_argument("--gcs", action="append", default=[],
+                   help="ground-station link, e.g. udpout:192.168.1.10:14550 (repeatable)")
+    p.add_argument("--api", default="", help="API link for MAVSDK, e.g. udpin:0.0.0.0:14540")
+    p.add_argument("--tlog-dir", default="", help="write a .tlog of every link here")
+    p.add_argument("--duration", type=float, default=0.0, help="seconds (0: until Ctrl-C)")
+    p.set_defaults(func=_cmd_companion)
+
     p = sub.add_parser("link", help="MAVLink link tools")
     lsub = p.add_subparsers(dest="action", metavar="ACTION")
     lsub.required = True
@@ -277,10 +327,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _stop_on_sigterm() -> None:
+    """SIGTERM stops a run like Ctrl-C does, so summaries, logs and ground truth get written."""
+    import signal
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``veg`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    _stop_on_sigterm()
     try:
         return int(args.func(args) or 0)
     except VegError as err:

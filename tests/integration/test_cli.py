@@ -31,10 +31,10 @@ def test_version():
 
 
 def test_help_lists_exactly_the_working_verbs():
-    assert sorted(_listed_verbs()) == ["bench", "demo", "dialect", "fw", "link", "sim"]
+    assert sorted(_listed_verbs()) == ["bench", "companion", "demo", "dialect", "fw", "link", "sim"]
 
 
-@pytest.mark.parametrize("verb", ["bench", "demo", "dialect", "fw", "link", "sim"])
+@pytest.mark.parametrize("verb", ["bench", "companion", "demo", "dialect", "fw", "link", "sim"])
 def test_every_listed_verb_has_working_help(verb):
     r = veg(verb, "--help")
     assert r.returncode == 0, r.stderr

@@ -1,0 +1,57 @@
+"""`veg sim` + `veg companion` over real sockets: a ground station on UDP sees the FC and
+the companion's components as one system, and reads the FC's parameters through the router."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+REPO = Path(__file__).resolve().parents[2]
+VEG = [sys.executable, "-m", "companion.cli.main"]
+
+
+def _port(kind=socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_gcs_sees_one_vehicle_through_the_companion(tmp_path):
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    fc_port, gcs_port = _port(), _port(socket.SOCK_DGRAM)
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
+    sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--mocap", "--duration", "40",
+                            "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(3)
+    comp = subprocess.Popen([*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}",
+                             "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--duration", "25",
+                             "--tlog-dir", str(tmp_path / "tlogs")],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        seen = set()
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and len(seen) < 4:
+            m = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
+            if m:
+                seen.add((m.get_srcSystem(), m.get_srcComponent()))
+        assert {(1, 1), (1, 191), (1, 197), (1, 100)} <= seen
+        gcs.mav.param_request_read_send(1, 1, b"ATT_CTRL", -1)
+        pv = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=5)
+        assert pv is not None and pv.param_id == "ATT_CTRL" and pv.get_srcComponent() == 1
+    finally:
+        comp.terminate()
+        out, err = comp.communicate(timeout=20)
+        sim.terminate()
+        sim.wait(timeout=20)
+    assert '"final"' in out, err
+    assert (tmp_path / "tlogs" / "fc.tlog").stat().st_size > 1000
