@@ -19,6 +19,7 @@ from companion.airframe import Airframe
 
 #: +1 for counter-clockwise rotors (seen from above): their drag torque yaws the body +z (FRD).
 SPIN = np.array([1.0, 1.0, -1.0, -1.0])
+_SPIN_LIST = SPIN.tolist()
 _SIGN_X = np.array([1.0, -1.0, 1.0, -1.0])
 _SIGN_Y = np.array([1.0, -1.0, -1.0, 1.0])
 
@@ -99,18 +100,38 @@ class Rotors:
 
         The four hub forces (0, 0, T_i) at r_i are summed into one force at the centre of mass
         and the torque sum r_i x F_i = (y_i T_i, -x_i T_i, 0), plus the drag torques (FLU z is
-        minus FRD z): the same rigid-body load in one call instead of five.
+        minus FRD z): the same rigid-body load in one call instead of five. The motor lag of
+        :meth:`step` is inlined: this is the simulator's innermost loop.
         """
-        self.step(u_cmd, dt)
-        kf, km, k = self.kf, self.km, self.faults.thrust_scale
+        if dt != self._lag_dt:
+            self._lag_dt = dt
+            self._lag_a = math.exp(-dt / self.tau_m)
+        a = self._lag_a
+        b = (1.0 - a) * self.w_max
+        w_max, kf, km = self.w_max, self.kf, self.km
+        scale = self.faults.thrust_scale.tolist()
+        stuck = self.faults.stuck_u.tolist()
+        w = self._w
         total = tx = ty = tz = 0.0
-        for i, w in enumerate(self._w):
-            w2 = w * w * float(k[i])
+        for i in range(4):
+            u = float(u_cmd[i])
+            s = stuck[i]
+            if s == s:  # not NaN: a stuck ESC holds its command
+                u = s
+            if not u >= 0.0:  # also catches NaN
+                u = 0.0
+            elif u > 1.0:
+                u = 1.0
+            v = a * w[i] + b * u
+            v = 0.0 if v < 0.0 else (w_max if v > w_max else v)
+            w[i] = v
+            w2 = v * v * scale[i]
             t = kf * w2
             total += t
-            tx += pos_flu[i][1] * t
-            ty -= pos_flu[i][0] * t
-            tz -= float(SPIN[i]) * km * w2
+            p = pos_flu[i]
+            tx += p[1] * t
+            ty -= p[0] * t
+            tz -= _SPIN_LIST[i] * km * w2
         return total, tx, ty, tz
 
     def yaw_torque_nm(self) -> float:
