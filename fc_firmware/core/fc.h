@@ -97,7 +97,6 @@ typedef struct {
 
 typedef struct {
   float pid_int[3];
-  float prev_err[3];
   float tau_est[3]; /* delivered torque, via the motor lag model (LQR observer) */
   float z_int;
   float xy_int[2];

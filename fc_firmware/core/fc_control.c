@@ -102,8 +102,36 @@ float fc_lqr_axis(const float k[3], float err, float rate_err, float tau_est) {
   return k[0] * err - k[1] * rate_err - k[2] * tau_est;
 }
 
+/* axis_torque reads the PID and FBL gains as runs of the parameter table */
+typedef char fc_pid_gains_are_consecutive[
+    (FC_P_PID_RP_I == FC_P_PID_RP_P + 1 && FC_P_PID_RP_D == FC_P_PID_RP_P + 2 &&
+     FC_P_PID_Y_I == FC_P_PID_Y_P + 1 && FC_P_PID_Y_D == FC_P_PID_Y_P + 2 &&
+     FC_P_FBL_RP_KD == FC_P_FBL_RP_KP + 1 && FC_P_FBL_Y_KD == FC_P_FBL_Y_KP + 1) ? 1 : -1];
+
+/* One axis of the selected controller. Kept out of fc_attitude_control so that its float
+ * temporaries do not make that function's stack frame large (on the AVR a frame beyond 63
+ * bytes costs extra instructions at every access). The PID and FBL gains are consecutive
+ * entries of the parameter table, roll/pitch first, then yaw. */
+static float axis_torque(fc_state_t *st, uint8_t ctrl, uint8_t i, float err, float rate_err,
+                         float dt) {
+  uint8_t yaw = i == 2;
+  const float *v = st->params.value;
+  if (ctrl == 1) { /* PID on angle, derivative on measured rate (no setpoint kick) */
+    const float *k = &v[yaw ? FC_P_PID_Y_P : FC_P_PID_RP_P]; /* P, I, D */
+    float imax = v[FC_P_PID_I_MAX];
+    float integ = fc_clampf(st->ctl.pid_int[i] + k[1] * err * dt, -imax, imax);
+    st->ctl.pid_int[i] = integ;
+    return k[0] * err + integ - k[2] * rate_err;
+  }
+  if (ctrl == 2) { /* FBL: tau = J v + w x (J w), v = Kp e - Kd (w - w_sp) */
+    const float *k = &v[yaw ? FC_P_FBL_Y_KP : FC_P_FBL_RP_KP]; /* Kp, Kd */
+    return INERTIA[i] * (k[0] * err - k[1] * rate_err);
+  }
+  const float(*lqr)[3] = v[FC_P_LQR_PRESET] > 0.5f ? LQR_PAPER : LQR_VEG;
+  return fc_lqr_axis(lqr[i], err, rate_err, st->ctl.tau_est[i]);
+}
+
 void fc_attitude_control(fc_state_t *st, float dt) {
-  fc_control_t *c = &st->ctl;
   const float *w = st->est.rate_rad_s;
   /* error rotation in body axes: q_e = q^-1 (x) q_sp, angle vector ~ 2 sign(w) vec(q_e) */
   fc_quat_t qe;
@@ -119,37 +147,20 @@ void fc_attitude_control(fc_state_t *st, float dt) {
     err[1] = z[0];
     err[2] = 0.0f;
   }
-  float rate_sp[3] = {0.0f, 0.0f, st->yaw_rate_sp};
   uint8_t ctrl = (uint8_t)FC_PARAM(st, ATT_CTRL);
-  const float(*lqr)[3] = FC_PARAM(st, LQR_PRESET) > 0.5f ? LQR_PAPER : LQR_VEG;
-  float tau[3];
-  for (int i = 0; i < 3; i++) {
-    float rate_err = w[i] - rate_sp[i];
-    uint8_t yaw = i == 2;
-    if (ctrl == 1) { /* PID on angle, derivative on measured rate (no setpoint kick) */
-      float kp = yaw ? FC_PARAM(st, PID_Y_P) : FC_PARAM(st, PID_RP_P);
-      float ki = yaw ? FC_PARAM(st, PID_Y_I) : FC_PARAM(st, PID_RP_I);
-      float kd = yaw ? FC_PARAM(st, PID_Y_D) : FC_PARAM(st, PID_RP_D);
-      float imax = FC_PARAM(st, PID_I_MAX);
-      c->pid_int[i] = fc_clampf(c->pid_int[i] + ki * err[i] * dt, -imax, imax);
-      tau[i] = kp * err[i] + c->pid_int[i] - kd * rate_err;
-    } else if (ctrl == 2) { /* FBL: tau = J v + w x (J w), v = Kp e - Kd (w - w_sp) */
-      float kp = yaw ? FC_PARAM(st, FBL_Y_KP) : FC_PARAM(st, FBL_RP_KP);
-      float kd = yaw ? FC_PARAM(st, FBL_Y_KD) : FC_PARAM(st, FBL_RP_KD);
-      tau[i] = INERTIA[i] * (kp * err[i] - kd * rate_err);
-    } else {
-      tau[i] = fc_lqr_axis(lqr[i], err[i], rate_err, c->tau_est[i]);
-    }
-    c->prev_err[i] = err[i];
+  float *tau = st->torque_cmd;
+  for (uint8_t i = 0; i < 3; i++) {
+    float rate_err = w[i] - (i == 2 ? st->yaw_rate_sp : 0.0f);
+    tau[i] = axis_torque(st, ctrl, i, err[i], rate_err, dt);
   }
   if (ctrl == 2 || st->yaw_free) { /* gyroscopic term of Euler's J w' + w x (J w) = tau;
                                      * in motor-loss mode the spin makes it large */
-    tau[0] += (INERTIA[2] - INERTIA[1]) * w[1] * w[2];
-    tau[1] += (INERTIA[0] - INERTIA[2]) * w[2] * w[0];
-    tau[2] += (INERTIA[1] - INERTIA[0]) * w[0] * w[1];
+    float jw[3], g[3];
+    for (uint8_t i = 0; i < 3; i++) jw[i] = INERTIA[i] * w[i];
+    fc_cross3(w, jw, g);
+    for (uint8_t i = 0; i < 3; i++) tau[i] += g[i];
   }
   if (st->yaw_free) tau[2] = 0.0f;
-  memcpy(st->torque_cmd, tau, sizeof(tau));
 }
 
 /* Called after mixing: the observer runs the delivered torque through the motor lag

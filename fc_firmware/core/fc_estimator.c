@@ -38,54 +38,57 @@ static void align_from_accel(fc_estimator_t *e, const float a[3]) {
  * orthogonal group", explicit complementary filter with bias estimation (eq. 32):
  * omega = gyro - b + Kp * (m x v),  b' = -Ki * (m x v), with v = R^T e3 the estimated and
  * m = -a/|a| the measured "down" direction in body axes. */
+/* corr = m x v with v = R^T e3 the estimated and m = -a/|a| the measured "down" in body
+ * axes (R^T e3 = R(q^-1) e3). */
+static void accel_correction(const fc_quat_t *q, const float a[3], float an, float corr[3]) {
+  fc_quat_t qc = {q->w, -q->x, -q->y, -q->z};
+  float v[3], m[3];
+  fc_quat_zaxis(&qc, v);
+  float inv = -1.0f / an;
+  for (uint8_t i = 0; i < 3; i++) m[i] = a[i] * inv;
+  fc_cross3(m, v, corr);
+}
+
+static uint8_t at_rest(const fc_state_t *st, const float g[3], uint8_t accel_ok) {
+  if (st->armed || !accel_ok) return 0;
+  for (uint8_t i = 0; i < 3; i++)
+    if (!(fc_absf(g[i]) < REST_RATE_MAX)) return 0;
+  return 1;
+}
+
 static void attitude_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
   fc_estimator_t *e = &st->est;
   const float *a = in->accel_m_s2;
-  float an = sqrtf(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+  float an = sqrtf(fc_dot(a, a, 3));
   float corr[3] = {0, 0, 0};
   uint8_t accel_ok = fc_finitef(an) && fc_absf(an - FC_G) < ACCEL_GATE * FC_G;
   if (e->att_settle == 0) {
     if (!accel_ok) return;
     align_from_accel(e, a);
   }
-  if (accel_ok) {
-    fc_quat_t q = e->q;
-    float vx = 2.0f * (q.x * q.z - q.w * q.y);
-    float vy = 2.0f * (q.w * q.x + q.y * q.z);
-    float vz = q.w * q.w - q.x * q.x - q.y * q.y + q.z * q.z;
-    float inv = -1.0f / an;
-    float mx = a[0] * inv, my = a[1] * inv, mz = a[2] * inv;
-    corr[0] = my * vz - mz * vy;
-    corr[1] = mz * vx - mx * vz;
-    corr[2] = mx * vy - my * vx;
-  }
+  if (accel_ok) accel_correction(&e->q, a, an, corr);
   /* A multirotor's accelerometer measures mostly thrust (body z) whatever the tilt, so in
    * flight gravity is a poor reference: its weight drops, and vision attitude takes over. */
   float kp = FC_PARAM(st, AHRS_KP);
   if (e->att_settle < ALIGN_BOOST_STEPS) kp *= 5.0f;
   if (st->armed && !st->landed) kp *= AHRS_FLIGHT_SCALE;
   float ki = FC_PARAM(st, AHRS_KI);
-  float w[3];
   const float *g = in->gyro_rad_s;
-  uint8_t at_rest = !st->armed && accel_ok && fc_absf(g[0]) < REST_RATE_MAX &&
-                    fc_absf(g[1]) < REST_RATE_MAX && fc_absf(g[2]) < REST_RATE_MAX;
-  for (int i = 0; i < 3; i++) {
-    if (at_rest) { /* standing still: the gyro reads its bias (PX4's gyro calibration) */
-      e->gyro_bias[i] += (g[i] - e->gyro_bias[i]) * (dt / REST_BIAS_TAU_S);
+  uint8_t rest = at_rest(st, g, accel_ok);
+  float half_angle[3];
+  for (uint8_t i = 0; i < 3; i++) {
+    float *b = &e->gyro_bias[i];
+    if (rest) { /* standing still: the gyro reads its bias (PX4's gyro calibration) */
+      *b += (g[i] - *b) * (dt / REST_BIAS_TAU_S);
     } else {
-      e->gyro_bias[i] = fc_clampf(e->gyro_bias[i] - ki * corr[i] * dt, -0.2f, 0.2f);
+      *b = fc_clampf(*b - ki * corr[i] * dt, -0.2f, 0.2f);
     }
-    e->rate_rad_s[i] = in->gyro_rad_s[i] - e->gyro_bias[i];
-    w[i] = e->rate_rad_s[i] + kp * corr[i];
+    e->rate_rad_s[i] = g[i] - *b;
+    /* q <- q (x) (1, w dt / 2): first-order integration of q' = 1/2 q (x) (0, w) */
+    half_angle[i] = 0.5f * dt * (e->rate_rad_s[i] + kp * corr[i]);
   }
-  /* q' = 1/2 q (x) (0, w) */
-  fc_quat_t dq = {0.0f, w[0], w[1], w[2]};
-  fc_quat_t qd;
-  fc_quat_mul(&e->q, &dq, &qd);
-  e->q.w += 0.5f * qd.w * dt;
-  e->q.x += 0.5f * qd.x * dt;
-  e->q.y += 0.5f * qd.y * dt;
-  e->q.z += 0.5f * qd.z * dt;
+  fc_quat_t dq = {1.0f, half_angle[0], half_angle[1], half_angle[2]};
+  fc_quat_mul(&e->q, &dq, &e->q);
   fc_quat_normalize(&e->q);
   if (e->att_settle < 0xFFFF) e->att_settle++;
   e->att_ok = e->att_settle > ATT_SETTLE_STEPS;
@@ -145,10 +148,88 @@ void fc_estimator_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
   baro_step(st, in);
 }
 
+/* vision_correct reads its three gains as a run of the parameter table */
+typedef char fc_vision_gains_are_consecutive[
+    (FC_P_EST_VIS_KV == FC_P_EST_VIS_KP + 1 && FC_P_EST_VIS_KB == FC_P_EST_VIS_KP + 2) ? 1 : -1];
+
+static void shift_history(fc_estimator_t *e, const float d[3]) {
+  for (uint8_t k = 0; k < FC_POS_HIST; k++)
+    for (uint8_t i = 0; i < 3; i++) e->pos_hist[k][i] += d[i];
+}
+
+/* First fix, or VIO restarted its map (new reset_counter): take the position whole and, on a
+ * reset, move the setpoints by the same jump so that the vehicle does not move. */
+static void vision_reanchor(fc_state_t *st, const float pos[3], uint8_t reset) {
+  fc_estimator_t *e = &st->est;
+  float d[3];
+  for (uint8_t i = 0; i < 3; i++) {
+    d[i] = pos[i] - e->pos[i];
+    e->pos[i] = pos[i];
+  }
+  shift_history(e, d);
+  if (reset) {
+    for (uint8_t i = 0; i < 3; i++) {
+      st->target.pos[i] += d[i];
+      st->hold_pos[i] += d[i];
+    }
+    st->takeoff_alt_m += d[2];
+    fc_statustext(st, 4 /* WARNING */, FC_TEXT_VISION_RESET);
+  } else {
+    memset(e->vel, 0, sizeof(e->vel));
+  }
+}
+
 /* Latency compensation: the measurement is compared with the estimate we had at its
  * timestamp (kept in pos_hist every 20 ms), and the correction is applied now to the
  * current state and to the stored history (so later, older measurements are not corrected
  * twice). Per-update gains form an alpha-beta-gamma filter (Kalata 1984) on each axis. */
+static void vision_correct(fc_state_t *st, fc_time_t stamp_us, const float pos[3]) {
+  fc_estimator_t *e = &st->est;
+  fc_time_t t_meas = stamp_us - (fc_time_t)(FC_PARAM(st, EST_VIS_LAG_MS) * 1000.0f);
+  const float *ref = e->pos;
+  if (e->hist_count > 0 && FC_TDIFF(e->hist_t_us, t_meas) > (int32_t)(HIST_DT_US / 2)) {
+    uint32_t back = (FC_ELAPSED(e->hist_t_us, t_meas) + HIST_DT_US / 2) / HIST_DT_US;
+    if (back >= e->hist_count) back = e->hist_count - 1;
+    ref = e->pos_hist[(e->hist_head + FC_POS_HIST - (uint8_t)back) % FC_POS_HIST];
+  }
+  const float *k = &st->params.value[FC_P_EST_VIS_KP]; /* KP, KV, KB */
+  float innov[3], dp[3];
+  for (uint8_t i = 0; i < 3; i++) innov[i] = pos[i] - ref[i];
+  for (uint8_t i = 0; i < 3; i++) {
+    dp[i] = k[0] * innov[i];
+    e->pos[i] += dp[i];
+    e->vel[i] += k[1] * innov[i];
+    e->acc_bias[i] = fc_clampf(e->acc_bias[i] - k[2] * innov[i], -1.0f, 1.0f);
+  }
+  shift_history(e, dp);
+}
+
+/* Attitude from vision (VIO knows gravity from its own IMU model, and heading from the map):
+ * rotate the estimate toward it by `frac` (the whole heading on a first fix or reset, tilt
+ * then stays with the IMU); err = 2 vec(q^-1 (x) q_vis) also drives the gyro-bias estimate. */
+static void vision_attitude(fc_estimator_t *e, const float att[2], float yaw, float frac,
+                            uint8_t whole_heading, float dt_s) {
+  fc_quat_t qv;
+  if (whole_heading) {
+    float r0, p0, y0;
+    fc_quat_to_euler(&e->q, &r0, &p0, &y0);
+    fc_quat_from_euler(r0, p0, yaw, &qv);
+  } else {
+    fc_quat_from_euler(att[0], att[1], yaw, &qv);
+  }
+  fc_quat_t qe;
+  fc_quat_conj_mul(&e->q, &qv, &qe);
+  float sgn = qe.w < 0.0f ? 1.0f : -1.0f; /* -sign: the bias moves against the error */
+  float v[3] = {qe.x, qe.y, qe.z};
+  fc_quat_t dq = {1.0f, -sgn * frac * v[0], -sgn * frac * v[1], -sgn * frac * v[2]};
+  fc_quat_mul(&e->q, &dq, &e->q);
+  fc_quat_normalize(&e->q);
+  if (!whole_heading) /* Mahony's I term on the vision error */
+    for (uint8_t i = 0; i < 3; i++)
+      e->gyro_bias[i] =
+          fc_clampf(e->gyro_bias[i] + 2.0f * VISION_BIAS_K * sgn * v[i] * dt_s, -0.2f, 0.2f);
+}
+
 void fc_estimator_vision(fc_state_t *st, fc_time_t stamp_us, const float pos[3],
                          const float att[2], float yaw, uint8_t reset_counter) {
   fc_estimator_t *e = &st->est;
@@ -156,70 +237,13 @@ void fc_estimator_vision(fc_state_t *st, fc_time_t stamp_us, const float pos[3],
   uint8_t first = !e->vision_seen;
   uint8_t reset = e->vision_seen && reset_counter != e->vision_reset_counter;
   if (first || reset) {
-    float d[3];
-    for (int i = 0; i < 3; i++) {
-      d[i] = pos[i] - e->pos[i];
-      e->pos[i] = pos[i];
-    }
-    for (int k = 0; k < FC_POS_HIST; k++)
-      for (int i = 0; i < 3; i++) e->pos_hist[k][i] += d[i];
-    /* keep what the vehicle is asked to do fixed in the world: move the setpoints along */
-    if (reset) {
-      for (int i = 0; i < 3; i++) {
-        st->target.pos[i] += d[i];
-        st->hold_pos[i] += d[i];
-      }
-      st->takeoff_alt_m += d[2];
-      fc_statustext(st, 4 /* WARNING */, FC_TEXT_VISION_RESET);
-    }
-    if (first) memset(e->vel, 0, sizeof(e->vel));
+    vision_reanchor(st, pos, reset);
   } else {
-    fc_time_t t_meas = stamp_us - (fc_time_t)(FC_PARAM(st, EST_VIS_LAG_MS) * 1000.0f);
-    const float *ref = e->pos;
-    if (e->hist_count > 0 && FC_TDIFF(e->hist_t_us, t_meas) > (int32_t)(HIST_DT_US / 2)) {
-      uint32_t back = (FC_ELAPSED(e->hist_t_us, t_meas) + HIST_DT_US / 2) / HIST_DT_US;
-      if (back >= e->hist_count) back = e->hist_count - 1;
-      ref = e->pos_hist[(e->hist_head + FC_POS_HIST - (uint8_t)back) % FC_POS_HIST];
-    }
-    float kp = FC_PARAM(st, EST_VIS_KP), kv = FC_PARAM(st, EST_VIS_KV);
-    float kb = FC_PARAM(st, EST_VIS_KB);
-    float innov[3];
-    for (int i = 0; i < 3; i++) innov[i] = pos[i] - ref[i];
-    for (int i = 0; i < 3; i++) {
-      float dp = kp * innov[i];
-      e->pos[i] += dp;
-      e->vel[i] += kv * innov[i];
-      e->acc_bias[i] = fc_clampf(e->acc_bias[i] - kb * innov[i], -1.0f, 1.0f);
-      for (int k = 0; k < FC_POS_HIST; k++) e->pos_hist[k][i] += dp;
-    }
+    vision_correct(st, stamp_us, pos);
   }
-  /* Attitude from vision (VIO knows gravity from its own IMU model, and heading from the
-   * map): rotate the estimate toward it by a fraction per update, the whole way on the first
-   * update and after a reset. err = 2 vec(q^-1 (x) q_vis), body axes. */
-  float roll_v, pitch_v;
   if (fc_finitef(yaw) && fc_finitef(att[0]) && fc_finitef(att[1])) {
-    roll_v = att[0];
-    pitch_v = att[1];
-    fc_quat_t qv;
-    fc_quat_from_euler(roll_v, pitch_v, yaw, &qv);
     float frac = (first || reset) ? 1.0f : fc_clampf(FC_PARAM(st, AHRS_YAW_K) * dt_s, 0.0f, 1.0f);
-    if (first || reset) {
-      /* only heading is taken whole; tilt stays with the IMU until the next updates */
-      float r0, p0, y0;
-      fc_quat_to_euler(&e->q, &r0, &p0, &y0);
-      fc_quat_from_euler(r0, p0, yaw, &qv);
-    }
-    fc_quat_t qe;
-    fc_quat_conj_mul(&e->q, &qv, &qe);
-    float sgn = qe.w < 0.0f ? -1.0f : 1.0f;
-    fc_quat_t dq = {1.0f, sgn * frac * qe.x, sgn * frac * qe.y, sgn * frac * qe.z};
-    fc_quat_mul(&e->q, &dq, &e->q);
-    fc_quat_normalize(&e->q);
-    if (!first && !reset) { /* the same error drives the gyro-bias estimate (Mahony's I term) */
-      float err[3] = {2.0f * sgn * qe.x, 2.0f * sgn * qe.y, 2.0f * sgn * qe.z};
-      for (int i = 0; i < 3; i++)
-        e->gyro_bias[i] = fc_clampf(e->gyro_bias[i] - VISION_BIAS_K * err[i] * dt_s, -0.2f, 0.2f);
-    }
+    vision_attitude(e, att, yaw, frac, first || reset, dt_s);
   }
   e->vision_reset_counter = reset_counter;
   e->vision_seen = 1;
