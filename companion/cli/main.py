@@ -206,9 +206,13 @@ def _cmd_companion(args: argparse.Namespace) -> int:
         links[f"gcs{i}" if len(args.gcs) > 1 else "gcs"] = MavLink(conn)
     if args.api:
         links["api"] = MavLink(args.api)
-    comps = [Heartbeat(1, 191), Heartbeat(1, 197), Heartbeat(1, 100), TimeSync(1, 191)]
+    from companion.mission import protocol
+
+    comps = [Heartbeat(1, 191), Heartbeat(1, 197), Heartbeat(1, 100), TimeSync(1, 191),
+             protocol.MissionServer(1, 1)]
     clock = WallClock()
-    node = CompanionNode(clock, comps, links, Path(args.tlog_dir) if args.tlog_dir else None)
+    node = CompanionNode(clock, comps, links, Path(args.tlog_dir) if args.tlog_dir else None,
+                         proxied={(1, 1): set(protocol.MESSAGE_TYPES)})
     print(f"veg companion: FC {args.fc}, GCS {', '.join(args.gcs) or '-'}, "
           f"API {args.api or '-'}", flush=True)
     next_status = 5.0
@@ -227,6 +231,36 @@ def _cmd_companion(args: argparse.Namespace) -> int:
     finally:
         print(json.dumps({"final": node.router.stats()}, default=str), flush=True)
         node.close()
+    return 0
+
+
+def _cmd_mission(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import yaml
+
+    from companion.mission import convert
+    from companion.mission.schema import load_mission
+
+    if args.action == "import-plan":
+        m = convert.read_plan(args.file)
+        out = Path(args.output or Path(args.file).with_suffix(".yaml"))
+        out.write_text(yaml.safe_dump(m.model_dump(exclude_defaults=False), sort_keys=False))
+        print(f"wrote {out} ({len(m.waypoints)} waypoints, {len(m.landing_zones)} zones)")
+        return 0
+    m = load_mission(args.file)  # nothing goes anywhere before the whole file is valid
+    if args.action == "validate":
+        print(f"{args.file}: valid: {len(m.waypoints)} waypoints, "
+              f"{len(m.landing_zones)} landing zones, {len(convert.mission_items(m))} items")
+    elif args.action == "export-plan":
+        out = Path(args.output or Path(args.file).with_suffix(".plan"))
+        convert.write_plan(m, out)
+        print(f"wrote {out}")
+    elif args.action == "upload":
+        from companion.mission.client import upload
+
+        n, r = upload(m, args.to)
+        print(f"uploaded {n} mission items and {r} rally points to {args.to}")
     return 0
 
 
@@ -313,6 +347,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tlog-dir", default="", help="write a .tlog of every link here")
     p.add_argument("--duration", type=float, default=0.0, help="seconds (0: until Ctrl-C)")
     p.set_defaults(func=_cmd_companion)
+
+    p = sub.add_parser("mission", help="mission files: validate, export/import plans, upload")
+    msub = p.add_subparsers(dest="action", metavar="ACTION")
+    msub.required = True
+    for name, text in (("validate", "check a mission YAML (errors name file, line, field)"),
+                       ("export-plan", "write a QGroundControl .plan"),
+                       ("import-plan", "read a QGroundControl .plan into a mission YAML")):
+        q = msub.add_parser(name, help=text)
+        q.add_argument("file")
+        if name != "validate":
+            q.add_argument("-o", "--output", default="")
+        q.set_defaults(func=_cmd_mission)
+    q = msub.add_parser("upload", help="upload over the MAVLink mission protocol")
+    q.add_argument("file")
+    q.add_argument("--to", required=True, help="connection, e.g. udpout:127.0.0.1:14540")
+    q.set_defaults(func=_cmd_mission)
 
     p = sub.add_parser("link", help="MAVLink link tools")
     lsub = p.add_subparsers(dest="action", metavar="ACTION")

@@ -70,8 +70,13 @@ class Router:
         Frames taken from one link per tick.
     """
 
-    def __init__(self, local_ids: list[tuple[int, int]], max_per_link: int = 200) -> None:
-        self.local_ids = set(local_ids)
+    def __init__(self, local_ids: list[tuple[int, int]], max_per_link: int = 200,
+                 proxied: dict[tuple[int, int], set[str]] | None = None) -> None:
+        # proxied: ids whose messages of the given types a local component answers (the
+        # companion serving the mission protocol in the autopilot's name); those messages
+        # go to the local components, and local messages with those ids teach no route
+        self.proxied = proxied or {}
+        self.local_ids = set(local_ids) - set(self.proxied)
         self.max_per_link = max_per_link
         self.links: dict[str, _Entry] = {}
         self.routes: dict[tuple[int, int], str] = {}  # (sys, comp) -> link name
@@ -96,12 +101,18 @@ class Router:
         key = (msg.get_srcSystem(), msg.get_srcComponent())
         if key in self.local_ids and source != LOCAL:
             return  # someone else claims our ids: do not let it steal our routes
+        if source == LOCAL and key in self.proxied:
+            return  # we speak for that component; its route stays where it really is
         self.routes[key] = source
         self.systems[key[0]].add(source)
 
     def destinations(self, msg: Any, source: str) -> set[str]:
         """Where a message from ``source`` goes (link names and/or LOCAL)."""
         tsys, tcomp = _target(msg)
+        kind = msg.get_type()
+        for (psys, pcomp), kinds in self.proxied.items():
+            if kind in kinds and tsys == psys and tcomp in (0, pcomp) and source != LOCAL:
+                return {LOCAL}
         everyone = set(self.links) | {LOCAL}
         if tsys == 0:
             return everyone - {source}

@@ -30,11 +30,14 @@ def test_version():
     assert r.returncode == 0 and re.match(r"veg \d+\.\d+", r.stdout)
 
 
+VERBS = ["bench", "companion", "demo", "dialect", "fw", "link", "mission", "sim"]
+
+
 def test_help_lists_exactly_the_working_verbs():
-    assert sorted(_listed_verbs()) == ["bench", "companion", "demo", "dialect", "fw", "link", "sim"]
+    assert sorted(_listed_verbs()) == VERBS
 
 
-@pytest.mark.parametrize("verb", ["bench", "companion", "demo", "dialect", "fw", "link", "sim"])
+@pytest.mark.parametrize("verb", VERBS)
 def test_every_listed_verb_has_working_help(verb):
     r = veg(verb, "--help")
     assert r.returncode == 0, r.stderr
@@ -102,3 +105,19 @@ def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
     doc = json.loads(summary.read_text())
     assert doc["ok"] and doc["distance_m"] > 2.0 and doc["path_deviation_max_m"] < 0.3
     assert (summary.parent / "flight.png").stat().st_size > 10_000
+
+
+def test_mission_validate_export_import(tmp_path):
+    r = veg("mission", "validate", "missions/maze_survey.yaml")
+    assert r.returncode == 0 and "valid: 2 waypoints" in r.stdout, r.stderr
+    plan = tmp_path / "m.plan"
+    r = veg("mission", "export-plan", "missions/maze_survey.yaml", "-o", str(plan))
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(plan.read_text())
+    assert doc["fileType"] == "Plan" and len(doc["mission"]["items"]) == 4
+    back = tmp_path / "back.yaml"
+    r = veg("mission", "import-plan", str(plan), "-o", str(back))
+    assert r.returncode == 0, r.stderr
+    assert veg("mission", "validate", str(back)).returncode == 0
+    r = veg("mission", "validate", str(tmp_path / "missing.yaml"))
+    assert r.returncode == 2 and "does not exist" in r.stderr

@@ -55,3 +55,34 @@ def test_gcs_sees_one_vehicle_through_the_companion(tmp_path):
         sim.wait(timeout=20)
     assert '"final"' in out, err
     assert (tmp_path / "tlogs" / "fc.tlog").stat().st_size > 1000
+
+
+def test_mission_upload_through_the_companion_is_served_in_the_autopilots_name(tmp_path):
+    """`veg mission upload` to the companion's API port: the companion answers for (1, 1)
+    while the FC link (TCP to `veg sim`) still carries everything else."""
+    fc_port, api_port = _port(), _port(socket.SOCK_DGRAM)
+    sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--duration", "40",
+                            "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(3)
+    comp = subprocess.Popen([*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}",
+                             "--api", f"udpin:127.0.0.1:{api_port}", "--duration", "25"],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(2)
+        r = subprocess.run([*VEG, "mission", "upload", "missions/maze_survey.yaml", "--to",
+                            f"udpout:127.0.0.1:{api_port}"], cwd=REPO, capture_output=True,
+                           text=True, timeout=30, check=False)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "uploaded 4 mission items and 1 rally points" in r.stdout
+        bad = tmp_path / "bad.yaml"
+        bad.write_text("name: x\nwaypoints:\n  - {n: 1, e: 1, d: 3}\n")
+        r = subprocess.run([*VEG, "mission", "upload", str(bad), "--to",
+                            f"udpout:127.0.0.1:{api_port}"], cwd=REPO, capture_output=True,
+                           text=True, timeout=30, check=False)
+        assert r.returncode == 2 and "bad.yaml:3: field waypoints.0.d" in r.stderr
+    finally:
+        comp.terminate()
+        comp.communicate(timeout=20)
+        sim.terminate()
+        sim.wait(timeout=20)
