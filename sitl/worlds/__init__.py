@@ -8,7 +8,8 @@ with procedurally generated textures); nothing is downloaded or copied from else
 
 * walls and floor: seeded value-noise + stripe + blob textures, dense enough in corners and
   edges for FAST/ORB feature tracking;
-* people: a cylinder body and a sphere head (1.7 m); cars: box body, box cabin, four wheels;
+* people: a cylinder body (0.18 m radius) and a sphere head (1.7 m), standing against a
+  wall in the maze (out of the corridor's flight line); cars: box body, box cabin, four wheels;
   backpacks: a 0.3 x 0.2 x 0.45 m box; cell phones: a 0.15 x 0.075 x 0.01 m slab on a table.
 """
 
@@ -148,9 +149,13 @@ def maze(seed: int = 0, cells: tuple[int, int] = (6, 6), cell_m: float = 1.5) ->
     classes = ["person", "person", "backpack", "cell phone", "person", "backpack"]
     objects = []
     for cls, (r, c) in zip(classes, free, strict=False):
-        # against a wall-side corner of the cell, out of the corridor's middle
-        n = (r + 0.5) * cell_m + float(rng.uniform(-0.35, 0.35))
-        e = (c + 0.5) * cell_m + float(rng.choice([-0.45, 0.45]))
+        # stand against one of the cell's walls, out of the corridor (the flight line)
+        walls_here = [(dr, dc) for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1))
+                      if ((r, c), (r + dr, c + dc)) not in open_pass]
+        dr, dc = walls_here[int(rng.integers(len(walls_here)))]
+        along = float(rng.uniform(-0.3, 0.3))
+        n = (r + 0.5) * cell_m + dr * 0.5 + (along if dr == 0 else 0.0)
+        e = (c + 0.5) * cell_m + dc * 0.5 + (along if dc == 0 else 0.0)
         objects.append(WorldObject(cls, (n, e, -_object_half_height(cls)),
                                    float(rng.uniform(-math.pi, math.pi))))
     return World("maze", seed, (rows * cell_m, cols * cell_m), walls, pads, objects,

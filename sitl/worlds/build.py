@@ -18,6 +18,7 @@ COLORS = {
 }
 SKIN = (0.87, 0.68, 0.55, 1)
 WALL_TEXTURES = 4
+PERSON_RADIUS_M = 0.18  # shoulders ~0.36 m wide
 
 
 def make_texture(seed: int, size: int = 512, kind: str = "wall") -> np.ndarray:
@@ -71,9 +72,9 @@ def _box(client: int, center_ned, half, rgba=(1, 1, 1, 1), texture: int | None =
 def _person(client: int, obj, rgba) -> None:
     n, e, _ = obj.center
     pos = frames.ned_to_enu(np.array([n, e, -0.7])).tolist()
-    body = pb.createVisualShape(pb.GEOM_CYLINDER, radius=0.2, length=1.4, rgbaColor=rgba,
-                                physicsClientId=client)
-    col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=0.2, height=1.4,
+    body = pb.createVisualShape(pb.GEOM_CYLINDER, radius=PERSON_RADIUS_M, length=1.4,
+                                rgbaColor=rgba, physicsClientId=client)
+    col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=PERSON_RADIUS_M, height=1.4,
                                   physicsClientId=client)
     pb.createMultiBody(0, col, body, pos, physicsClientId=client)
     head = pb.createVisualShape(pb.GEOM_SPHERE, radius=0.13, rgbaColor=SKIN,

@@ -1,0 +1,194 @@
+"""Mission executor: flies the stored mission through the FC's offboard interface.
+
+Sans-I/O component (nav/mission, comp 191). Started by MAV_CMD_MISSION_START (or
+:meth:`start`); then: arm if needed, stream a hold target, switch the FC to AUTO.MISSION
+(PX4 encoding), take off, go to each waypoint along a straight line at the mission speed
+(position targets with velocity feed-forward, SET_POSITION_TARGET_LOCAL_NED at 20 Hz), hold
+where asked, and land with MAV_CMD_NAV_LAND at the landing item. Progress goes out as
+MISSION_CURRENT, MISSION_ITEM_REACHED and STATUSTEXT. When the FC leaves the mission on its
+own (a failsafe: hold, land, motor loss) the executor stops streaming and says why.
+Waypoints go straight ("through the planner when one is configured": issue 7).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+from companion.link import dialect
+from companion.mission.convert import (
+    MAV_CMD_NAV_LAND,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_WAYPOINT,
+    Item,
+    global_to_ned,
+)
+from companion.mission.protocol import MissionStore
+from companion.mission.schema import Origin
+
+TARGET_HZ = 20.0
+REACHED_M = 0.2
+MISSION_MODE = (4 << 16) | (4 << 24)  # PX4 AUTO.MISSION
+MODE_MASK = 0xFFFF0000
+MAV_CMD_MISSION_START = 300
+POS_VEL_YAW_MASK = 0b0000_1001_1100_0000  # use position, velocity, yaw
+
+
+class MissionExecutor:
+    """Runs the mission in ``store`` on the FC (system 1, component 1)."""
+
+    def __init__(self, store: MissionStore, origin: Origin, speed_m_s: float = 0.8,
+                 system_id: int = 1, component_id: int = 191) -> None:
+        self.store = store
+        self.origin = origin
+        self.speed = speed_m_s
+        self.system_id = system_id
+        self.component_id = component_id
+        self.state = "idle"
+        self.reason = ""
+        self.pos = None  # FC's LOCAL_POSITION_NED
+        self.armed = False
+        self.custom_mode = 0
+        self.index = 0
+        self._seg_start = None
+        self._seg_t0 = 0.0
+        self._hold_until = None
+        self._next_target_s = 0.0
+        self._sent_cmd_s = -1.0
+        self._mav = dialect.load()
+        self.reached: list[int] = []
+
+    # ---- control ----
+    def start(self) -> None:
+        """Begin the mission from item 0 (or the current item)."""
+        if not self.store.mission:
+            self.state, self.reason = "idle", "no mission"
+            return
+        self.index = self.store.current
+        self.state = "arming"
+        self.reason = ""
+
+    def _item_ned(self, it: Item) -> tuple[float, float, float]:
+        n, e = global_to_ned(self.origin, it.x / 1e7, it.y / 1e7)
+        return n, e, -it.z
+
+    def _cmd(self, command: int, *params: float) -> Any:
+        p = list(params) + [0.0] * (7 - len(params))
+        return self._mav.MAVLink_command_long_message(1, 1, command, 0, *p)
+
+    def _target(self, n, e, d, vel=(0.0, 0.0, 0.0), yaw=0.0) -> Any:
+        return self._mav.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, self._mav.MAV_FRAME_LOCAL_NED, POS_VEL_YAW_MASK, n, e, d, *vel, 0, 0, 0,
+            yaw, 0)
+
+    def _text(self, text: str, severity: int = 6) -> Any:
+        return self._mav.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0)
+
+    # ---- the step ----
+    def step(self, now_s: float, inbox: Sequence[Any]) -> list[Any]:
+        """Follow the FC's telemetry, advance the mission, stream targets."""
+        out: list[Any] = []
+        for msg in inbox:
+            kind = msg.get_type()
+            src = (msg.get_srcSystem(), msg.get_srcComponent())
+            if kind == "LOCAL_POSITION_NED" and src == (1, 1):
+                self.pos = (msg.x, msg.y, msg.z)
+            elif kind == "HEARTBEAT" and src == (1, 1):
+                self.armed = bool(msg.base_mode & 128)
+                self.custom_mode = msg.custom_mode
+            elif kind == "COMMAND_LONG" and msg.command == MAV_CMD_MISSION_START and \
+                    msg.target_component in (0, self.component_id):
+                self.start()
+                out.append(self._mav.MAVLink_command_ack_message(
+                    msg.command, 0 if self.state != "idle" else 4, 0, 0, *src))
+        if self.state in ("idle", "done", "stopped") or self.pos is None:
+            return out
+        items = self.store.mission
+        if self.state == "arming":
+            if self.armed:
+                self.state = "hold"
+            elif now_s - self._sent_cmd_s > 0.5:
+                self._sent_cmd_s = now_s
+                out.append(self._cmd(400, 1))
+        if self.state == "hold":  # a live target stream before asking for the mission mode
+            out.append(self._target(*self.pos))
+            if (self.custom_mode & MODE_MASK) == MISSION_MODE:
+                self.state = "fly"
+                self._begin_segment(now_s)
+                out.append(self._text(f"Mission: started at item {self.index}"))
+            elif now_s - self._sent_cmd_s > 0.3:
+                self._sent_cmd_s = now_s
+                out.append(self._cmd(176, 1, 4, 4))  # DO_SET_MODE AUTO.MISSION
+            return out
+        if self.state == "fly":
+            if (self.custom_mode & MODE_MASK) != MISSION_MODE:
+                self.state = "stopped"
+                self.reason = f"FC left the mission (custom_mode 0x{self.custom_mode:08x})"
+                out.append(self._text("Mission: stopped, FC left mission mode", 4))
+                return out
+            out += self._fly(now_s, items)
+        return out
+
+    def _begin_segment(self, now_s: float) -> None:
+        self._seg_start = self.pos
+        self._seg_t0 = now_s
+        self._hold_until = None
+
+    def _fly(self, now_s: float, items: list[Item]) -> list[Any]:
+        out: list[Any] = []
+        if self.index >= len(items):
+            self.state = "done"
+            return [self._text("Mission: complete")]
+        it = items[self.index]
+        if it.command == MAV_CMD_NAV_LAND:
+            n, e, _ = self._item_ned(it)
+            if math.hypot(self.pos[0] - n, self.pos[1] - e) > REACHED_M:
+                return self._stream_to(now_s, (n, e, self.pos[2]))  # over the zone first
+            out.append(self._cmd(21))  # NAV_LAND: the FC descends and disarms
+            out += self._reached(now_s)
+            self.state = "done"
+            return [*out, self._text("Mission: landing")]
+        if it.command == MAV_CMD_NAV_TAKEOFF:
+            goal = (self._seg_start[0], self._seg_start[1], -it.z)
+        elif it.command == MAV_CMD_NAV_WAYPOINT:
+            goal = self._item_ned(it)
+        else:  # items the executor does not fly (e.g. DO_CHANGE_SPEED) are skipped
+            return self._reached(now_s)
+        out += self._stream_to(now_s, goal)
+        if math.dist(self.pos, goal) < REACHED_M:
+            hold = it.params[0] if it.command == MAV_CMD_NAV_WAYPOINT else 0.0
+            if self._hold_until is None:
+                self._hold_until = now_s + hold
+            if now_s >= self._hold_until:
+                out += self._reached(now_s)
+        return out
+
+    def _reached(self, now_s: float) -> list[Any]:
+        mav = self._mav
+        self.reached.append(self.index)
+        out = [mav.MAVLink_mission_item_reached_message(self.index)]
+        self.index += 1
+        self.store.current = min(self.index, max(len(self.store.mission) - 1, 0))
+        out.append(mav.MAVLink_mission_current_message(self.store.current,
+                                                       len(self.store.mission), 0, 0))
+        self._begin_segment(now_s)
+        return out
+
+    def _stream_to(self, now_s: float, goal: tuple[float, float, float]) -> list[Any]:
+        """A point moving from the segment start toward ``goal`` at the mission speed."""
+        if now_s < self._next_target_s:
+            return []
+        self._next_target_s = now_s + 1.0 / TARGET_HZ
+        start = self._seg_start or self.pos
+        length = math.dist(start, goal)
+        if length < 1e-6:
+            return [self._target(*goal)]
+        s = min(self.speed * (now_s - self._seg_t0), length)
+        f = s / length
+        point = tuple(a + f * (b - a) for a, b in zip(start, goal, strict=True))
+        vel = tuple(self.speed * (b - a) / length for a, b in zip(start, goal, strict=True))
+        if s >= length:
+            vel = (0.0, 0.0, 0.0)
+        yaw = 0.0
+        return [self._target(*point, vel=vel, yaw=yaw)]
