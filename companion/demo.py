@@ -1,16 +1,18 @@
 """``veg demo``: the main job, at the stage the project has reached.
 
-STAGE: the real firmware flies in the pybullet simulator in the embedded default world (the
-seeded maze), with ground-truth position ("mocap") standing in for VIO, which is not built
-yet; nor are the companion's mission executor, mapping, FDI and vision. The demo takes off,
-flies a square inside the maze's start cell through SET_POSITION_TARGET_LOCAL_NED (as the
-mission executor will), lands, and writes a summary, plots and the ground truth. The FC's
-telemetry is forwarded to a ground-station UDP endpoint, so QGroundControl or MAVProxy can
-watch (at the demo's speed). Everything shown is measured; the output says what is stubbed.
+STAGE: the maze-survey mission (``missions/maze_survey.yaml``) is uploaded through the
+MAVLink mission protocol to the companion's mission server and flown by the companion's
+mission executor on the real firmware in the pybullet maze, through the FC's offboard
+interface, and landed on the goal zone. Position comes from ground truth ("mocap") because
+VIO is not built yet; mapping, the planner (waypoints are the corridor corners), FDI and
+vision are not either: the output says so. The FC's telemetry is forwarded to a
+ground-station UDP endpoint, so QGroundControl or MAVProxy can watch (at the demo's speed).
+Writes ``results/demo/<run>/``: summary.json, flight.png, groundtruth.csv.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import time
@@ -23,11 +25,20 @@ from rich.console import Console
 from companion.bench.results import print_table
 from companion.link.transports import open_transport
 
-SQUARE_M = 0.5
-ALT_M = 1.2
+MISSION_FILE = Path(__file__).resolve().parent.parent / "missions" / "maze_survey.yaml"
 
 
-def _plot(out: Path, world, log, targets) -> Path:
+def _polyline_distance(p: np.ndarray, pts: np.ndarray) -> float:
+    """Distance of point p (2-D) to the polyline through pts."""
+    best = math.inf
+    for a, b in itertools.pairwise(pts):
+        ab = b - a
+        t = 0.0 if not ab.any() else float(np.clip(np.dot(p - a, ab) / np.dot(ab, ab), 0, 1))
+        best = min(best, float(np.linalg.norm(p - (a + t * ab))))
+    return best
+
+
+def _plot(out: Path, world, log, planned: np.ndarray) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -39,13 +50,12 @@ def _plot(out: Path, world, log, targets) -> Path:
     occ = world.occupancy(0.05)
     ax1.imshow(occ, origin="lower", cmap="Greys", extent=(0, world.size_m[1], 0, world.size_m[0]))
     ax1.plot(pos[:, 1], pos[:, 0], "b-", lw=1, label="flown (ground truth)")
-    tg = np.array(targets)
-    ax1.plot(tg[:, 1], tg[:, 0], "r--", lw=1, label="targets")
-    ax1.set_xlim(0, 3.0)
-    ax1.set_ylim(0, 3.0)
+    ax1.plot(planned[:, 1], planned[:, 0], "r--", lw=1, label="mission (waypoints)")
+    for pad in world.pads:
+        ax1.plot(pad.center[1], pad.center[0], "s", color="orange", ms=6)
     ax1.set_xlabel("east [m]")
     ax1.set_ylabel("north [m]")
-    ax1.set_title("top view, maze start")
+    ax1.set_title("top view of the maze")
     ax1.legend(loc="upper right", fontsize=8)
     ax2.plot(t, -pos[:, 2], "b-")
     ax2.set_xlabel("time [s]")
@@ -61,14 +71,21 @@ def _plot(out: Path, world, log, targets) -> Path:
 
 def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.inf,
         out_root: Path = Path("results/demo")) -> int:
-    """Fly the demo and print its summary; return an exit code."""
+    """Fly the demo mission and print its summary; return an exit code."""
+    from companion.link.framing import Codec, FrameScanner
+    from companion.mission.client import upload_exchange
+    from companion.mission.convert import mission_items, rally_items
+    from companion.mission.executor import MissionExecutor
+    from companion.mission.protocol import MissionServer
+    from companion.mission.schema import load_mission
     from sitl.lockstep import Lockstep, LockstepConfig
     from sitl.session import GroundTruthWriter
 
     console = Console()
-    console.rule("[bold]Veg demo — SITL flight of the real firmware (stage: mocap, no VIO yet)")
-    console.print("Stubbed at this stage: VIO (ground-truth position is fed instead), the "
-                  "companion's mission executor, mapping, FDI and vision.")
+    console.rule("[bold]Veg demo — maze-survey mission, real firmware in SITL (stage: mocap)")
+    console.print("Stubbed at this stage: VIO (ground-truth position is fed instead), mapping "
+                  "and the planner (waypoints are the corridor corners), FDI and vision.")
+    mission = load_mission(MISSION_FILE)
     run_dir = out_root / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     gcs_link = open_transport(gcs)
     sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world="maze"))
@@ -91,7 +108,6 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
                 time.sleep(ahead)
 
     sim.ticks_hook.append(lambda s: pace())
-    mav = sim.mav
     steps = []
 
     def step(name: str, ok: bool) -> None:
@@ -101,39 +117,40 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         if not ok:
             raise RuntimeError(name)
 
-    n0, e0 = world.start[0], world.start[1]
-    corners = [(n0 - SQUARE_M / 2, e0 - SQUARE_M / 2), (n0 + SQUARE_M / 2, e0 - SQUARE_M / 2),
-               (n0 + SQUARE_M / 2, e0 + SQUARE_M / 2), (n0 - SQUARE_M / 2, e0 + SQUARE_M / 2),
-               (n0 - SQUARE_M / 2, e0 - SQUARE_M / 2)]
-    targets: list[tuple[float, float]] = []
-    deviation: list[float] = []
+    # the companion side: mission server (in the autopilot's name) and executor
+    server = MissionServer(1, 1)
+    gcs_codec, srv_codec, scan = Codec(255, 190), Codec(1, 1), FrameScanner()
+
+    def exchange(msgs):  # a ground station uploading: every message packed and parsed
+        inbox = scan.feed(b"".join(gcs_codec.pack(m) for m in msgs))
+        return scan.feed(b"".join(srv_codec.pack(m) for m in server.step(sim.t_s, inbox)))
+
+    executor = MissionExecutor(server.store, mission.origin, mission.speed_m_s)
+    nav_codec = Codec(1, 191)
     ok = True
     try:
         step("estimator healthy (attitude settled, mocap position)", sim.wait_healthy(5))
-        step("armed", sim.arm() == mav.MAV_RESULT_ACCEPTED)
-        step(f"take off to {ALT_M} m", sim.command(
-            mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), 0, 0, ALT_M) == 0 and
-            sim.run_until(lambda: sim.mode() == "HOLD", 15))
-        here = sim.vehicle.state.pos_m
-        sim.stream_target(here[0], here[1], -ALT_M, 0.3)
-        step("offboard", sim.set_mode("OFFBOARD") == mav.MAV_RESULT_ACCEPTED)
-        sim.stream_target(corners[0][0], corners[0][1], -ALT_M, 2.0)  # to the first corner
-        for k in range(1, len(corners)):
-            (a_n, a_e), (b_n, b_e) = corners[k - 1], corners[k]
-            side_s = 2.0
-            vel = ((b_n - a_n) / side_s, (b_e - a_e) / side_s, 0.0)
-            for i in range(41):  # 2 s per side, targets at 20 Hz along the edge
-                f = i / 40
-                tn, te = a_n + f * (b_n - a_n), a_e + f * (b_e - a_e)
-                targets.append((tn, te))
-                sim.goto(tn, te, -ALT_M, vel=vel if i < 40 else None)
-                sim.run(0.05)
-                p = sim.vehicle.state.pos_m
-                deviation.append(math.hypot(p[0] - tn, p[1] - te))
-            sim.stream_target(b_n, b_e, -ALT_M, 1.0)
-        step(f"flew a {SQUARE_M} m square", True)
-        step("land", sim.command(mav.MAV_CMD_NAV_LAND) == 0)
-        step("touched down and disarmed", sim.run_until(lambda: not sim.fw.debug().armed, 15))
+        step(f"mission uploaded by the mission protocol ({len(mission_items(mission))} items)",
+             upload_exchange(exchange, mission_items(mission)) == 0)
+        step(f"landing zones uploaded as rally points ({len(mission.landing_zones)})",
+             upload_exchange(exchange, rally_items(mission), 2) == 0)
+        executor.start()
+        seen = len(sim.messages)
+        reached = 0
+        deadline = sim.t_s + 180.0
+        while sim.t_s < deadline:
+            for msg in executor.step(sim.t_s, sim.messages[seen:]):
+                sim.send(msg, nav_codec)
+            seen = len(sim.messages)
+            sim.step()
+            while reached < len(executor.reached):
+                console.print(f"       t={sim.t_s:5.1f} s  mission item {executor.reached[reached]}"
+                              " reached")
+                reached += 1
+            if executor.state in ("done", "stopped") and not sim.fw.debug().armed:
+                break
+        step("mission flown", executor.state == "done")
+        step("touched down and disarmed", not sim.fw.debug().armed)
     except RuntimeError:
         ok = False
     finally:
@@ -141,28 +158,37 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         gcs_link.close()
     wall = time.monotonic() - wall0
     pos = np.array([s.pos for s in sim.log])
-    dist = float(np.sum(np.linalg.norm(np.diff(pos, axis=0), axis=1))) if len(pos) > 1 else 0.0
+    planned = np.array([(w.n, w.e) for w in mission.waypoints])
+    flying = np.array([p for p in pos if p[2] < -0.8])  # at mission altitude
+    dev = [_polyline_distance(p[:2], planned) for p in flying] if len(flying) else []
+    dist = float(np.sum(np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1))) if len(pos) > 1 \
+        else 0.0
+    zone = mission.landing_zones[0]
+    end = sim.vehicle.state.pos_m
     summary = {
-        "stage": "SITL + real firmware + mocap (VIO, mission executor, mapping, FDI, vision "
-                 "not yet built)",
-        "ok": ok, "steps": steps, "sim_time_s": round(sim.t_s, 2), "wall_time_s": round(wall, 2),
+        "stage": "mission protocol + executor + real firmware in SITL, mocap instead of VIO "
+                 "(mapping/planner, FDI, vision not yet built)",
+        "ok": ok, "steps": steps, "mission_items_reached": executor.reached,
+        "sim_time_s": round(sim.t_s, 2), "wall_time_s": round(wall, 2),
         "distance_m": round(dist, 2),
-        "path_deviation_mean_m": round(float(np.mean(deviation)), 3) if deviation else None,
-        "path_deviation_max_m": round(float(np.max(deviation)), 3) if deviation else None,
+        "path_deviation_mean_m": round(float(np.mean(dev)), 3) if dev else None,
+        "path_deviation_max_m": round(float(np.max(dev)), 3) if dev else None,
+        "landing_offset_m": round(float(math.hypot(end[0] - zone.n, end[1] - zone.e)), 3),
         "hard_contacts": sim.vehicle.hard_contacts, "collisions": sim.vehicle.collisions,
         "ate_m": None, "detections": None, "faults": [],
         "world": f"maze seed {seed}", "groundtruth": str(gt.path),
     }
     run_dir.mkdir(parents=True, exist_ok=True)
-    if len(sim.log) > 2 and targets:
-        summary["plot"] = str(_plot(run_dir, world, sim.log, targets))
+    if len(sim.log) > 2:
+        summary["plot"] = str(_plot(run_dir, world, sim.log, planned))
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print_table("Veg demo summary", ["item", "value"], [
         ["result", "OK" if ok else "FAILED"],
         ["simulated / wall time", f"{summary['sim_time_s']} s / {summary['wall_time_s']} s"],
         ["distance flown", f"{summary['distance_m']} m"],
-        ["deviation from targets (mean / max)",
+        ["deviation from the mission path (mean / max)",
          f"{summary['path_deviation_mean_m']} / {summary['path_deviation_max_m']} m"],
+        ["landing offset from the zone", f"{summary['landing_offset_m']} m"],
         ["hard contacts / collisions", f"{summary['hard_contacts']} / {summary['collisions']}"],
         ["ATE, detections, faults", "not yet (VIO, vision, FDI are later issues)"],
         ["outputs", str(run_dir)],

@@ -47,6 +47,28 @@ def _upload_list(link: MavLink, items: list[Item], mission_type: int, target=(1,
     raise VegError(f"no MISSION_ACK from the vehicle within {timeout_s:g} s")
 
 
+def upload_exchange(exchange, items: list[Item], mission_type: int = 0,
+                    target=(1, 1), max_rounds: int = 10_000) -> int:
+    """The same upload handshake, driven by ``exchange(msgs) -> replies`` (in-process runs
+    pack and parse every message too). Returns the MISSION_ACK result."""
+    mav = dialect.load()
+    replies = exchange([mav.MAVLink_mission_count_message(*target, len(items), mission_type)])
+    for _ in range(max_rounds):
+        nxt = []
+        for msg in replies:
+            kind = msg.get_type()
+            if kind == "MISSION_ACK" and msg.mission_type == mission_type:
+                return int(msg.type)
+            if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and 0 <= msg.seq < len(items):
+                it = items[msg.seq]
+                p = it.params
+                nxt.append(mav.MAVLink_mission_item_int_message(
+                    *target, it.seq, it.frame, it.command, int(it.seq == 0), it.autocontinue,
+                    p[0], p[1], p[2], p[3], it.x, it.y, it.z, mission_type))
+        replies = exchange(nxt)
+    raise VegError("mission upload did not finish")
+
+
 def upload(mission: Mission, conn: str, timeout_s: float = 5.0) -> tuple[int, int]:
     """Upload the mission and its landing zones to ``conn``; return (items, rally points)."""
     link = MavLink(conn, Codec(255, 190))

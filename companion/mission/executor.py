@@ -29,6 +29,7 @@ from companion.mission.schema import Origin
 
 TARGET_HZ = 20.0
 REACHED_M = 0.2
+OVER_ZONE_M = 0.06  # settle this close over a landing zone before descending
 MISSION_MODE = (4 << 16) | (4 << 24)  # PX4 AUTO.MISSION
 MODE_MASK = 0xFFFF0000
 MAV_CMD_MISSION_START = 300
@@ -54,6 +55,7 @@ class MissionExecutor:
         self._seg_start = None
         self._seg_t0 = 0.0
         self._hold_until = None
+        self._land_alt = 0.0
         self._next_target_s = 0.0
         self._sent_cmd_s = -1.0
         self._mav = dialect.load()
@@ -143,8 +145,11 @@ class MissionExecutor:
         it = items[self.index]
         if it.command == MAV_CMD_NAV_LAND:
             n, e, _ = self._item_ned(it)
-            if math.hypot(self.pos[0] - n, self.pos[1] - e) > REACHED_M:
-                return self._stream_to(now_s, (n, e, self.pos[2]))  # over the zone first
+            if self._hold_until is None:  # the zone's altitude is the one we fly at
+                self._land_alt = self.pos[2]
+                self._hold_until = now_s
+            if math.hypot(self.pos[0] - n, self.pos[1] - e) > OVER_ZONE_M:
+                return self._stream_to(now_s, (n, e, self._land_alt))  # over the zone first
             out.append(self._cmd(21))  # NAV_LAND: the FC descends and disarms
             out += self._reached(now_s)
             self.state = "done"
