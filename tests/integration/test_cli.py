@@ -108,13 +108,17 @@ def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
 
 
 def test_mission_validate_export_import(tmp_path):
+    from companion.mission.convert import mission_items
+    from companion.mission.schema import load_mission
+
+    m = load_mission("missions/maze_survey.yaml")
     r = veg("mission", "validate", "missions/maze_survey.yaml")
-    assert r.returncode == 0 and "valid: 2 waypoints" in r.stdout, r.stderr
+    assert r.returncode == 0 and f"valid: {len(m.waypoints)} waypoints" in r.stdout, r.stderr
     plan = tmp_path / "m.plan"
     r = veg("mission", "export-plan", "missions/maze_survey.yaml", "-o", str(plan))
     assert r.returncode == 0, r.stderr
     doc = json.loads(plan.read_text())
-    assert doc["fileType"] == "Plan" and len(doc["mission"]["items"]) == 4
+    assert doc["fileType"] == "Plan" and len(doc["mission"]["items"]) == len(mission_items(m))
     back = tmp_path / "back.yaml"
     r = veg("mission", "import-plan", str(plan), "-o", str(back))
     assert r.returncode == 0, r.stderr

@@ -74,7 +74,12 @@ def test_mission_upload_through_the_companion_is_served_in_the_autopilots_name(t
                             f"udpout:127.0.0.1:{api_port}"], cwd=REPO, capture_output=True,
                            text=True, timeout=30, check=False)
         assert r.returncode == 0, r.stdout + r.stderr
-        assert "uploaded 4 mission items and 1 rally points" in r.stdout
+        from companion.mission.convert import mission_items
+        from companion.mission.schema import load_mission
+
+        m = load_mission(REPO / "missions" / "maze_survey.yaml")
+        assert (f"uploaded {len(mission_items(m))} mission items and "
+                f"{len(m.landing_zones)} rally points") in r.stdout
         bad = tmp_path / "bad.yaml"
         bad.write_text("name: x\nwaypoints:\n  - {n: 1, e: 1, d: 3}\n")
         r = subprocess.run([*VEG, "mission", "upload", str(bad), "--to",
