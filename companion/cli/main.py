@@ -207,9 +207,18 @@ def _cmd_companion(args: argparse.Namespace) -> int:
     if args.api:
         links["api"] = MavLink(args.api)
     from companion.mission import protocol
+    from companion.mission.executor import MissionExecutor
+    from companion.mission.origin import OriginHome
+    from companion.mission.schema import Origin
+
+    server = protocol.MissionServer(1, 1)
+    executor = MissionExecutor(server.store, Origin())
+
+    def new_origin(origin: Origin) -> None:
+        executor.origin = origin
 
     comps = [Heartbeat(1, 191), Heartbeat(1, 197), Heartbeat(1, 100), TimeSync(1, 191),
-             protocol.MissionServer(1, 1)]
+             server, OriginHome(Origin(), on_origin=new_origin), executor]
     clock = WallClock()
     node = CompanionNode(clock, comps, links, Path(args.tlog_dir) if args.tlog_dir else None,
                          proxied={(1, 1): set(protocol.MESSAGE_TYPES)})

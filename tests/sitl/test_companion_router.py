@@ -45,6 +45,8 @@ def test_gcs_sees_one_vehicle_through_the_companion(tmp_path):
             if m:
                 seen.add((m.get_srcSystem(), m.get_srcComponent()))
         assert {(1, 1), (1, 191), (1, 197), (1, 100)} <= seen
+        home = gcs.recv_match(type="HOME_POSITION", blocking=True, timeout=5)
+        assert home is not None and home.get_srcComponent() == 191  # GPS-free: a map anchor
         gcs.mav.param_request_read_send(1, 1, b"ATT_CTRL", -1)
         pv = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=5)
         assert pv is not None and pv.param_id == "ATT_CTRL" and pv.get_srcComponent() == 1
