@@ -11,6 +11,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "companion.bench.firmware_bench",
         "AVR flash, static RAM and CPU cycles per control step (simavr)",
     ),
+    "router": (
+        "companion.bench.router_bench",
+        "router msgs/s and added latency: direct vs veg companion vs MAVProxy (UDP)",
+    ),
     "sitl": (
         "companion.bench.sitl_bench",
         "simulator real-time factor without and with the camera (640x480, 320x240)",

@@ -192,7 +192,6 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
 def _cmd_companion(args: argparse.Namespace) -> int:
     import json
-    import time
     from pathlib import Path
 
     from companion.link.link import MavLink
@@ -224,9 +223,13 @@ def _cmd_companion(args: argparse.Namespace) -> int:
                          proxied={(1, 1): set(protocol.MESSAGE_TYPES)})
     print(f"veg companion: FC {args.fc}, GCS {', '.join(args.gcs) or '-'}, "
           f"API {args.api or '-'}", flush=True)
+    import select
+
     next_status = 5.0
     try:
         while args.duration <= 0 or clock.now_s() < args.duration:
+            fds = [fd for link in links.values() if (fd := link.transport.fileno()) is not None]
+            select.select(fds, [], [], 0.002)  # wake on traffic, tick at least every 2 ms
             node.tick()
             if clock.now_s() >= next_status:
                 next_status += 5.0
@@ -234,7 +237,6 @@ def _cmd_companion(args: argparse.Namespace) -> int:
                     k: {f: v[f] for f in ("rx_msgs", "tx_msgs", "bad_crc", "dropped_bytes",
                                           "no_route")} for k, v in node.router.stats().items()
                 }}), flush=True)
-            time.sleep(0.002)
     except KeyboardInterrupt:
         pass
     finally:

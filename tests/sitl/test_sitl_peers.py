@@ -83,19 +83,8 @@ def test_pymavlink_reads_params_arms_and_disarms(sim_tcp):
     assert (run_dir / "groundtruth.csv").is_file()
 
 
-MAVPROXY_VENV = REPO / ".venv-mavproxy"
-
-
-def _mavproxy() -> Path:
-    """MAVProxy in its own venv (it pulls in opencv-python, which clashes with the
-    project's opencv-python-headless)."""
-    exe = MAVPROXY_VENV / "bin" / "mavproxy.py"
-    if not exe.is_file():
-        subprocess.run([sys.executable, "-m", "venv", str(MAVPROXY_VENV)], check=True)
-        subprocess.run([str(MAVPROXY_VENV / "bin" / "pip"), "install", "-q",
-                        "--disable-pip-version-check", "MAVProxy>=1.8"], check=True,
-                       timeout=900)
-    return exe
+from companion.bench.mavproxy_env import VENV as MAVPROXY_VENV  # noqa: E402
+from companion.bench.mavproxy_env import mavproxy as _mavproxy  # noqa: E402
 
 
 def test_mavproxy_connects_fetches_params_arms(sim_tcp):
