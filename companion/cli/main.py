@@ -17,15 +17,24 @@ from companion.errors import VegError
 EXIT_USAGE = 2
 
 
-def _cmd_demo(args: argparse.Namespace) -> int:
+def _parse_speed(text: str) -> float:
+    """``--speed``: a positive real-time factor, or 'max' (as fast as the CPU allows)."""
     import math
+
+    try:
+        speed = math.inf if text == "max" else float(text)
+    except ValueError:
+        speed = math.nan
+    if not speed > 0:
+        raise VegError(f"--speed {text!r}: give a positive number or 'max'")
+    return speed
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
 
     from companion import demo
 
-    speed = math.inf if args.speed == "max" else float(args.speed)
-    if not speed > 0:
-        raise VegError(f"--speed {args.speed!r}: give a positive number or 'max'")
-    return demo.run(seed=args.seed, gcs=args.gcs, speed=speed)
+    return demo.run(seed=args.seed, gcs=args.gcs, speed=_parse_speed(args.speed))
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -170,9 +179,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
         args.duration, args.airframe = sc.duration_s, sc.airframe
         args.fault = ";".join(sc.faults)
 
-    speed = math.inf if args.speed == "max" else float(args.speed)
-    if not speed > 0:
-        raise VegError(f"--speed {args.speed!r}: give a positive number or 'max'")
+    speed = _parse_speed(args.speed)
     out = Path(args.out) if args.out else Path("results/sim") / datetime.now(UTC).strftime(
         "%Y%m%dT%H%M%SZ")
     cfg = SessionConfig(world=args.world, seed=args.seed, mocap=args.mocap, wind_m_s=args.wind,

@@ -29,6 +29,7 @@ def _port() -> int:
     (["--fault", "motor=9,at=1"], "motor must be 0, 1, 2 or 3"),
     (["--airframe", "jumbo"], "known airframes: veg_quad"),
     (["--speed", "-3"], "positive number or 'max'"),
+    (["--speed", "fast"], "positive number or 'max'"),
 ])
 def test_bad_input_is_one_line_exit_2(args, needle, tmp_path):
     r = subprocess.run([*VEG, *args, "--duration", "1", "--fc", f"tcpin:127.0.0.1:{_port()}",
