@@ -295,11 +295,11 @@ static void send_autopilot_version(fc_state_t *st) {
 }
 
 static uint8_t do_command(fc_state_t *st, uint16_t cmd, const float p[7]) {
-  for (int i = 0; i < 4; i++) /* params 1-4 are used by every command we accept */
-    if (!fc_finitef(p[i]) && !(cmd == MAV_CMD_NAV_TAKEOFF || cmd == MAV_CMD_NAV_LAND))
-      return MAV_RESULT_DENIED;
+  /* NaN in a parameter a command does not use means "default" (MAVLink spec; MAVSDK sends
+   * it); a NaN where the command needs a value is refused. */
   switch (cmd) {
     case MAV_CMD_COMPONENT_ARM_DISARM: {
+      if (!fc_finitef(p[0])) return MAV_RESULT_DENIED;
       uint8_t force = p[1] == FORCE_MAGIC;
       if (p[0] > 0.5f) {
         if (st->armed) return MAV_RESULT_ACCEPTED;
@@ -328,10 +328,12 @@ static uint8_t do_command(fc_state_t *st, uint16_t cmd, const float p[7]) {
     case MAV_CMD_NAV_LAND: return request_mode(st, FC_MODE_LAND);
     case MAV_CMD_NAV_RETURN_TO_LAUNCH: return request_mode(st, FC_MODE_RTL);
     case MAV_CMD_DO_SET_MODE:
+      if (!fc_finitef(p[0]) || !fc_finitef(p[1]) || !fc_finitef(p[2])) return MAV_RESULT_DENIED;
       if (!((uint8_t)p[0] & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)) return MAV_RESULT_UNSUPPORTED;
       return request_mode(st, mode_from_px4((uint8_t)p[1], (uint8_t)p[2]));
     case VEG_CMD_DO_MOTOR_LOSS: {
-      if (p[0] < 0.0f || p[0] > 3.0f || p[1] < 0.0f || p[1] > 100.0f) return MAV_RESULT_DENIED;
+      if (!(p[0] >= 0.0f && p[0] <= 3.0f && p[1] >= 0.0f && p[1] <= 100.0f))
+        return MAV_RESULT_DENIED; /* also refuses NaN */
       if (!st->armed || st->landed) return MAV_RESULT_DENIED;
       st->lost_motor = (int8_t)p[0];
       st->lost_motor_thrust = p[1] / 100.0f;
@@ -341,6 +343,7 @@ static uint8_t do_command(fc_state_t *st, uint16_t cmd, const float p[7]) {
       return MAV_RESULT_ACCEPTED;
     }
     case MAV_CMD_SET_MESSAGE_INTERVAL: {
+      if (!fc_finitef(p[0]) || !fc_finitef(p[1])) return MAV_RESULT_DENIED;
       uint8_t idx = stream_param_for(p[0]);
       if (idx == 0xFF) return MAV_RESULT_UNSUPPORTED;
       float hz = p[1] < 0.0f ? 0.0f : (p[1] == 0.0f ? -1.0f : 1e6f / p[1]);
@@ -352,6 +355,7 @@ static uint8_t do_command(fc_state_t *st, uint16_t cmd, const float p[7]) {
       return fc_params_set(&st->params, idx, hz) == 0 ? MAV_RESULT_ACCEPTED : MAV_RESULT_DENIED;
     }
     case MAV_CMD_REQUEST_MESSAGE:
+      if (!fc_finitef(p[0])) return MAV_RESULT_DENIED;
       if ((int)p[0] == MAVLINK_MSG_ID_AUTOPILOT_VERSION) {
         send_autopilot_version(st);
         return MAV_RESULT_ACCEPTED;
@@ -361,7 +365,7 @@ static uint8_t do_command(fc_state_t *st, uint16_t cmd, const float p[7]) {
       send_autopilot_version(st);
       return MAV_RESULT_ACCEPTED;
     case MAV_CMD_PREFLIGHT_STORAGE:
-      if (st->armed) return MAV_RESULT_DENIED;
+      if (st->armed || !fc_finitef(p[0])) return MAV_RESULT_DENIED;
       if ((int)p[0] == 1) {
         st->params_dirty = 1;
       } else if ((int)p[0] == 2) {
@@ -585,7 +589,11 @@ static void send_sys(fc_state_t *st) {
     uint32_t sensors = MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV_SYS_STATUS_SENSOR_3D_ACCEL |
                        MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS |
                        MAV_SYS_STATUS_SENSOR_VISION_POSITION | MAV_SYS_STATUS_SENSOR_BATTERY;
+    sensors |= MAV_SYS_STATUS_PREARM_CHECK;
     uint32_t healthy = sensors;
+    if (!st->armed && fc_arm_check(st, (fc_mode_t)st->mode) != FC_TEXT_NONE)
+      healthy &= ~(uint32_t)MAV_SYS_STATUS_PREARM_CHECK; /* MAVSDK's is_armable; healthy
+                                                          * whenever armed (common.xml) */
     if (st->failsafe & FC_FS_IMU_LOST)
       healthy &= ~(uint32_t)(MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV_SYS_STATUS_SENSOR_3D_ACCEL);
     if (!vision_fresh(st)) healthy &= ~(uint32_t)MAV_SYS_STATUS_SENSOR_VISION_POSITION;

@@ -1,0 +1,93 @@
+"""MAVSDK (the native library, as apps use it) against `veg sim` + `veg companion` over real
+sockets: telemetry, health, arm, take off, land, disarm."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+REPO = Path(__file__).resolve().parents[2]
+VEG = [sys.executable, "-m", "companion.cli.main"]
+
+
+def _port(kind=socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+async def _first(gen, timeout_s=10.0):
+    async def get():
+        async for v in gen:
+            return v
+    return await asyncio.wait_for(get(), timeout_s)
+
+
+async def _until(gen, pred, timeout_s):
+    async def get():
+        async for v in gen:
+            if pred(v):
+                return v
+    return await asyncio.wait_for(get(), timeout_s)
+
+
+async def _flight(api_port: int) -> dict:
+    from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+    m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        await m.add_any_connection(f"udpin://0.0.0.0:{api_port}")
+        system = await m.first_autopilot(timeout_s=20)
+        assert system is not None, "MAVSDK found no autopilot"
+        tel, act = TelemetryAsync(system), ActionAsync(system)
+        out = {"attitude": await _first(tel.subscribe_attitude_euler()),
+               "mode": await _first(tel.subscribe_flight_mode()),
+               "battery": await _first(tel.subscribe_battery()),
+               "position": await _first(tel.subscribe_position_velocity_ned())}
+        out["health"] = await _until(tel.subscribe_health(), lambda h: h.is_armable, 15)
+        out["home"] = await _first(tel.subscribe_home())  # GPS-free: the companion's anchor
+        await act.arm()
+        await _until(tel.subscribe_armed(), bool, 5)
+        await act.takeoff()
+        out["climbed"] = await _until(tel.subscribe_position_velocity_ned(),
+                                      lambda p: p.position.down_m < -0.9, 15)
+        out["in_air"] = await _first(tel.subscribe_in_air())
+        await act.land()
+        out["disarmed"] = await _until(tel.subscribe_armed(), lambda a: not a, 30)
+        return out
+    finally:
+        m.destroy()
+
+
+def test_mavsdk_reads_telemetry_arms_takes_off_and_lands(tmp_path):
+    fc_port, api_port = _port(), _port(socket.SOCK_DGRAM)
+    sim = subprocess.Popen([*VEG, "sim", "--world", "field", "--mocap", "--duration", "90",
+                            "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(3)
+    comp = subprocess.Popen([*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}",
+                             "--api", f"udpout:127.0.0.1:{api_port}", "--duration", "80"],
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        out = asyncio.run(asyncio.wait_for(_flight(api_port), 120))
+    finally:
+        comp.terminate()
+        sim.terminate()
+        comp.wait(timeout=20)
+        sim.wait(timeout=20)
+    from mavsdk.plugins.telemetry import FlightMode
+
+    assert abs(out["attitude"].roll_deg) < 5 and out["battery"].voltage_v > 11
+    assert out["mode"] == FlightMode.HOLD
+    assert out["health"].is_local_position_ok
+    assert abs(out["home"].latitude_deg - 47.397742) < 1e-3  # the default mission origin
+    assert out["in_air"] and out["disarmed"] is False
