@@ -38,6 +38,8 @@ SUPPORTED = {
                            178},  # DO_CHANGE_SPEED
     MISSION_TYPE_RALLY: {MAV_CMD_NAV_RALLY_POINT},
 }
+NAV_COMMANDS = {MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LAND, 19,
+                MAV_CMD_NAV_RALLY_POINT}
 FRAMES = {0, 3, 5, 6, 1, 2}  # GLOBAL(_INT), GLOBAL_RELATIVE_ALT(_INT), LOCAL_NED, MISSION
 
 #: Mission message types the router must hand to this component rather than to the FC.
@@ -200,8 +202,8 @@ class MissionServer:
         if msg.frame not in FRAMES:
             self.upload = None
             return [self._ack(peer, mav.MAV_MISSION_UNSUPPORTED_FRAME, mtype)]
-        values = [msg.param1, msg.param2, msg.param3, msg.z]
-        if not all(math.isfinite(v) for v in values) and msg.command != MAV_CMD_NAV_TAKEOFF:
+        # NaN params mean "default" (MAVLink spec; MAVSDK sends them); a position must be real
+        if msg.command in NAV_COMMANDS and not math.isfinite(msg.z):
             self.upload = None
             return [self._ack(peer, mav.MAV_MISSION_INVALID, mtype)]
         x, y = (msg.x, msg.y) if msg.get_type() == "MISSION_ITEM_INT" else (

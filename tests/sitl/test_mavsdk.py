@@ -55,6 +55,21 @@ async def _flight(api_port: int) -> dict:
                "position": await _first(tel.subscribe_position_velocity_ned())}
         out["health"] = await _until(tel.subscribe_health(), lambda h: h.is_armable, 15)
         out["home"] = await _first(tel.subscribe_home())  # GPS-free: the companion's anchor
+        # the mission protocol, served by the companion in the autopilot's name
+        from mavsdk.asyncio.plugins.mission import MissionAsync
+        from mavsdk.plugins.mission import MissionItem, MissionPlan
+
+        mission = MissionAsync(system)
+        h = out["home"]
+        plan = MissionPlan([MissionItem(latitude_deg=h.latitude_deg + 1e-5 * k,
+                                        longitude_deg=h.longitude_deg, relative_altitude_m=1.5,
+                                        speed_m_s=0.8, is_fly_through=True)
+                            for k in range(3)])
+        await asyncio.wait_for(mission.upload_mission(plan), 20)
+        back = await asyncio.wait_for(mission.download_mission(), 20)
+        out["mission"] = [(round(i.latitude_deg, 6), round(i.relative_altitude_m, 2))
+                          for i in back.mission_items]
+        out["mission_sent"] = [(round(i.latitude_deg, 6), 1.5) for i in plan.mission_items]
         await act.arm()
         await _until(tel.subscribe_armed(), bool, 5)
         await act.takeoff()
@@ -91,3 +106,4 @@ def test_mavsdk_reads_telemetry_arms_takes_off_and_lands(tmp_path):
     assert out["health"].is_local_position_ok
     assert abs(out["home"].latitude_deg - 47.397742) < 1e-3  # the default mission origin
     assert out["in_air"] and out["disarmed"] is False
+    assert out["mission"] == out["mission_sent"]
