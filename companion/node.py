@@ -23,11 +23,12 @@ class CompanionNode:
 
     def __init__(self, clock: Clock, components: Sequence[Component],
                  links: dict[str, MavLink], tlog_dir: Path | None = None,
-                 proxied: dict[tuple[int, int], set[str]] | None = None) -> None:
+                 proxied: dict[tuple[int, int], set[str]] | None = None,
+                 intercept=None) -> None:
         self.clock = clock
         self.components = list(components)
         self.router = Router([(c.system_id, c.component_id) for c in self.components],
-                             proxied=proxied)
+                             proxied=proxied, intercept=intercept)
         for name, link in links.items():
             self.router.add_link(name, link, tlog_dir / f"{name}.tlog" if tlog_dir else None)
         self._codecs = {id(c): Codec(c.system_id, c.component_id) for c in self.components}

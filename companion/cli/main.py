@@ -223,11 +223,15 @@ def _cmd_companion(args: argparse.Namespace) -> int:
     def new_origin(origin: Origin) -> None:
         executor.origin = origin
 
+    from companion.mission.executor import MissionStartProxy, is_mission_start
+
     comps = [Heartbeat(1, 191), Heartbeat(1, 197), Heartbeat(1, 100), TimeSync(1, 191),
-             server, OriginHome(Origin(), on_origin=new_origin), executor]
+             server, OriginHome(Origin(), on_origin=new_origin), executor,
+             MissionStartProxy(executor)]
     clock = WallClock()
     node = CompanionNode(clock, comps, links, Path(args.tlog_dir) if args.tlog_dir else None,
-                         proxied={(1, 1): set(protocol.MESSAGE_TYPES)})
+                         proxied={(1, 1): set(protocol.MESSAGE_TYPES)},
+                         intercept=is_mission_start)
     print(f"veg companion: FC {args.fc}, GCS {', '.join(args.gcs) or '-'}, "
           f"API {args.api or '-'}", flush=True)
     import select

@@ -22,6 +22,7 @@ from __future__ import annotations
 import struct
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -71,11 +72,13 @@ class Router:
     """
 
     def __init__(self, local_ids: list[tuple[int, int]], max_per_link: int = 200,
-                 proxied: dict[tuple[int, int], set[str]] | None = None) -> None:
+                 proxied: dict[tuple[int, int], set[str]] | None = None,
+                 intercept: Callable[[Any], bool] | None = None) -> None:
         # proxied: ids whose messages of the given types a local component answers (the
         # companion serving the mission protocol in the autopilot's name); those messages
         # go to the local components, and local messages with those ids teach no route
         self.proxied = proxied or {}
+        self.intercept = intercept  # other messages a local component answers (by content)
         self.local_ids = set(local_ids) - set(self.proxied)
         self.max_per_link = max_per_link
         self.links: dict[str, _Entry] = {}
@@ -110,8 +113,11 @@ class Router:
         """Where a message from ``source`` goes (link names and/or LOCAL)."""
         tsys, tcomp = _target(msg)
         kind = msg.get_type()
-        for (psys, pcomp), kinds in self.proxied.items():
-            if kind in kinds and tsys == psys and tcomp in (0, pcomp) and source != LOCAL:
+        if source != LOCAL:
+            for (psys, pcomp), kinds in self.proxied.items():
+                if kind in kinds and tsys == psys and tcomp in (0, pcomp):
+                    return {LOCAL}
+            if self.intercept is not None and self.intercept(msg):
                 return {LOCAL}
         everyone = set(self.links) | {LOCAL}
         if tsys == 0:

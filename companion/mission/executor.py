@@ -197,3 +197,53 @@ class MissionExecutor:
             vel = (0.0, 0.0, 0.0)
         yaw = 0.0
         return [self._target(*point, vel=vel, yaw=yaw)]
+
+
+def is_mission_start(msg: Any) -> bool:
+    """A ground station asking the autopilot (1, 1) to start the mission: DO_SET_MODE to PX4's
+    AUTO.MISSION (what MAVSDK's start_mission and QGroundControl send) or MISSION_START."""
+    if msg.get_type() != "COMMAND_LONG" or msg.target_system != 1 or \
+            msg.target_component not in (0, 1):
+        return False
+    if msg.command == MAV_CMD_MISSION_START:
+        return True
+    return msg.command == 176 and int(msg.param2) == 4 and int(msg.param3) == 4
+
+
+class MissionStartProxy:
+    """Answers mission-start requests in the autopilot's name (ids 1, 1).
+
+    The FC only enters AUTO.MISSION once a target stream is running, which the executor
+    provides; so the request is routed here, the executor starts, and the COMMAND_ACK goes
+    back to the requester once the FC reports the mission mode (or a refusal after 3 s).
+    """
+
+    def __init__(self, executor: MissionExecutor, system_id: int = 1, component_id: int = 1):
+        self.executor = executor
+        self.system_id = system_id
+        self.component_id = component_id
+        self._pending: list[tuple[int, tuple[int, int], float]] = []
+        self._mav = dialect.load()
+
+    def step(self, now_s: float, inbox: Sequence[Any]) -> list[Any]:
+        """Start the executor on a request; ack when the FC is in the mission mode."""
+        out = []
+        for msg in inbox:
+            if is_mission_start(msg):
+                self.executor.start()
+                requester = (msg.get_srcSystem(), msg.get_srcComponent())
+                if self.executor.state == "idle":  # nothing to fly
+                    out.append(self._mav.MAVLink_command_ack_message(msg.command, 4, 0, 0,
+                                                                     *requester))
+                else:
+                    self._pending.append((msg.command, requester, now_s))
+        keep = []
+        for command, requester, t0 in self._pending:
+            if self.executor.state == "fly":
+                out.append(self._mav.MAVLink_command_ack_message(command, 0, 0, 0, *requester))
+            elif now_s - t0 > 3.0 or self.executor.state in ("stopped", "idle"):
+                out.append(self._mav.MAVLink_command_ack_message(command, 4, 0, 0, *requester))
+            else:
+                keep.append((command, requester, t0))
+        self._pending = keep
+        return out

@@ -72,10 +72,15 @@ async def _flight(api_port: int) -> dict:
         out["mission_sent"] = [(round(i.latitude_deg, 6), 1.5) for i in plan.mission_items]
         await act.arm()
         await _until(tel.subscribe_armed(), bool, 5)
-        await act.takeoff()
+        # start the mission as apps do: the companion starts its executor and answers
+        await asyncio.wait_for(mission.start_mission(), 10)
         out["climbed"] = await _until(tel.subscribe_position_velocity_ned(),
-                                      lambda p: p.position.down_m < -0.9, 15)
+                                      lambda p: p.position.down_m < -1.2, 20)
         out["in_air"] = await _first(tel.subscribe_in_air())
+        out["progress"] = await _until(mission.subscribe_mission_progress(),
+                                       lambda pr: pr.total > 0 and pr.current >= pr.total - 1,
+                                       40)
+        out["north_m"] = (await _first(tel.subscribe_position_velocity_ned())).position.north_m
         await act.land()
         out["disarmed"] = await _until(tel.subscribe_armed(), lambda a: not a, 30)
         return out
@@ -107,3 +112,4 @@ def test_mavsdk_reads_telemetry_arms_takes_off_and_lands(tmp_path):
     assert abs(out["home"].latitude_deg - 47.397742) < 1e-3  # the default mission origin
     assert out["in_air"] and out["disarmed"] is False
     assert out["mission"] == out["mission_sent"]
+    assert out["progress"].total == 3  # flown by the executor after MAVSDK's start_mission
