@@ -168,3 +168,17 @@ def read_plan(path: str | Path) -> Mission:
     except (OSError, json.JSONDecodeError) as err:
         raise VegError(f"{p}: cannot read a plan: {err}") from None
     return from_plan(doc, str(p))
+
+
+def to_waypoints_text(m: Mission) -> str:
+    """The mission as a QGC WPL 110 text file (what MAVProxy's ``wp load`` reads); item 0 is
+    home, as the format expects."""
+    lines = ["QGC WPL 110",
+             f"0\t1\t0\t16\t0\t0\t0\t0\t{m.origin.lat_deg:.7f}\t{m.origin.lon_deg:.7f}\t"
+             f"{m.origin.alt_m:.2f}\t1"]
+    for it in mission_items(m):
+        p4 = 0.0 if math.isnan(it.params[3]) else it.params[3]
+        lines.append(f"{it.seq + 1}\t0\t{it.frame}\t{it.command}\t{it.params[0]:g}\t"
+                     f"{it.params[1]:g}\t{it.params[2]:g}\t{p4:g}\t{it.x / 1e7:.7f}\t"
+                     f"{it.y / 1e7:.7f}\t{it.z:.3f}\t{it.autocontinue}")
+    return "\n".join(lines) + "\n"

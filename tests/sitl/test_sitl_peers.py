@@ -17,8 +17,8 @@ pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
+def _free_port(kind=socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
 
@@ -102,3 +102,51 @@ def test_mavproxy_connects_fetches_params_arms(sim_tcp):
     out, _ = p.communicate(timeout=20)
     assert "Received" in out and "parameters" in out, out[-3000:]
     assert "ARMED" in out, out[-3000:]
+
+
+def test_mavproxy_loads_a_mission_through_the_companion(tmp_path):
+    """MAVProxy `wp load` against veg companion (in front of veg sim): the companion's
+    mission server answers for the autopilot."""
+    from companion.mission.convert import to_waypoints_text
+    from companion.mission.schema import load_mission
+
+    m = load_mission(REPO / "missions" / "maze_survey.yaml")
+    wp = tmp_path / "maze.waypoints"
+    wp.write_text(to_waypoints_text(m))
+    fc_port = _free_port()
+    gcs_port = _free_port(socket.SOCK_DGRAM)
+    sim = subprocess.Popen([sys.executable, "-m", "companion.cli.main", "sim", "--world", "maze",
+                            "--duration", "60", "--fc", f"tcpin:127.0.0.1:{fc_port}",
+                            "--out", str(tmp_path / "s")], cwd=REPO,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(3)
+    comp = subprocess.Popen([sys.executable, "-m", "companion.cli.main", "companion", "--fc",
+                             f"tcp:127.0.0.1:{fc_port}", "--gcs", f"udpin:127.0.0.1:{gcs_port}",
+                             "--duration", "50"], cwd=REPO,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    exe = _mavproxy()
+    env = {**os.environ, "MAVLINK20": "1"}
+    try:
+        # commands typed on MAVProxy's console once it sees the vehicle (a --cmd would run
+        # before the link is up)
+        p = subprocess.Popen(
+            [str(exe), f"--master=udpout:127.0.0.1:{gcs_port}", f"--state-basedir={tmp_path}"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env=env)
+        time.sleep(8)
+        p.stdin.write(f"wp load {wp}\n")
+        p.stdin.flush()
+        time.sleep(8)
+        p.stdin.write("wp list\n")
+        p.stdin.flush()
+        time.sleep(5)
+        p.terminate()
+        out, _ = p.communicate(timeout=20)
+    finally:
+        comp.terminate()
+        sim.terminate()
+        comp.wait(timeout=20)
+        sim.wait(timeout=20)
+    n = len(wp.read_text().splitlines()) - 1
+    assert f"Loaded {n} waypoints" in out, out[-3000:]
+    assert f"Sent all {n} waypoints" in out, out[-3000:]
