@@ -6,28 +6,22 @@ from __future__ import annotations
 import os
 import socket
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
+from tests.netutil import REPO, VEG, free_port
+
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
-REPO = Path(__file__).resolve().parents[2]
-VEG = [sys.executable, "-m", "companion.cli.main"]
 
 
-def _port(kind=socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def test_gcs_sees_one_vehicle_through_the_companion(tmp_path):
     os.environ["MAVLINK20"] = "1"
     from pymavlink import mavutil
 
-    fc_port, gcs_port = _port(), _port(socket.SOCK_DGRAM)
+    fc_port, gcs_port = free_port(), free_port(socket.SOCK_DGRAM)
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
     sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--mocap", "--duration", "40",
                             "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
@@ -62,7 +56,7 @@ def test_gcs_sees_one_vehicle_through_the_companion(tmp_path):
 def test_mission_upload_through_the_companion_is_served_in_the_autopilots_name(tmp_path):
     """`veg mission upload` to the companion's API port: the companion answers for (1, 1)
     while the FC link (TCP to `veg sim`) still carries everything else."""
-    fc_port, api_port = _port(), _port(socket.SOCK_DGRAM)
+    fc_port, api_port = free_port(), free_port(socket.SOCK_DGRAM)
     sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--duration", "40",
                             "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

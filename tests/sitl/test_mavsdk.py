@@ -6,21 +6,15 @@ from __future__ import annotations
 import asyncio
 import socket
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
+from tests.netutil import REPO, VEG, free_port
+
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
-REPO = Path(__file__).resolve().parents[2]
-VEG = [sys.executable, "-m", "companion.cli.main"]
 
 
-def _port(kind=socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 async def _first(gen, timeout_s=10.0):
@@ -89,7 +83,7 @@ async def _flight(api_port: int) -> dict:
 
 
 def test_mavsdk_reads_telemetry_arms_takes_off_and_lands(tmp_path):
-    fc_port, api_port = _port(), _port(socket.SOCK_DGRAM)
+    fc_port, api_port = free_port(), free_port(socket.SOCK_DGRAM)
     sim = subprocess.Popen([*VEG, "sim", "--world", "field", "--mocap", "--duration", "90",
                             "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

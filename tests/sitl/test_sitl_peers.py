@@ -8,24 +8,20 @@ import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
+from tests.netutil import REPO, free_port
+
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
-REPO = Path(__file__).resolve().parents[2]
 
 
-def _free_port(kind=socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture
 def sim_tcp(tmp_path):
-    port = _free_port()
+    port = free_port()
     proc = subprocess.Popen(
         [sys.executable, "-m", "companion.cli.main", "sim", "--world", "field", "--seed", "1",
          "--mocap", "--speed", "1", "--duration", "90", "--fc", f"tcpin:127.0.0.1:{port}",
@@ -91,13 +87,19 @@ def test_mavproxy_connects_fetches_params_arms(sim_tcp):
     port, _ = sim_tcp
     exe = _mavproxy()
     env = {**os.environ, "MAVLINK20": "1"}
-    # MAVProxy runs until stopped: give it its commands, read its output, then stop it
+    # commands typed on MAVProxy's console once it sees the vehicle and its estimator has
+    # settled (a --cmd would run at once, before the attitude filter is ready)
     p = subprocess.Popen(
-        [str(exe), f"--master=tcp:127.0.0.1:{port}", "--non-interactive",
-         "--cmd=param fetch; arm throttle", f"--state-basedir={MAVPROXY_VENV}"],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-    )
-    time.sleep(25)
+        [str(exe), f"--master=tcp:127.0.0.1:{port}", f"--state-basedir={MAVPROXY_VENV}"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env=env)
+    time.sleep(6)
+    p.stdin.write("param fetch\n")
+    p.stdin.flush()
+    time.sleep(6)
+    p.stdin.write("arm throttle\n")
+    p.stdin.flush()
+    time.sleep(5)
     p.terminate()
     out, _ = p.communicate(timeout=20)
     assert "Received" in out and "parameters" in out, out[-3000:]
@@ -113,8 +115,8 @@ def test_mavproxy_loads_a_mission_through_the_companion(tmp_path):
     m = load_mission(REPO / "missions" / "maze_survey.yaml")
     wp = tmp_path / "maze.waypoints"
     wp.write_text(to_waypoints_text(m))
-    fc_port = _free_port()
-    gcs_port = _free_port(socket.SOCK_DGRAM)
+    fc_port = free_port()
+    gcs_port = free_port(socket.SOCK_DGRAM)
     sim = subprocess.Popen([sys.executable, "-m", "companion.cli.main", "sim", "--world", "maze",
                             "--duration", "60", "--fc", f"tcpin:127.0.0.1:{fc_port}",
                             "--out", str(tmp_path / "s")], cwd=REPO,

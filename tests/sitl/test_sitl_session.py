@@ -13,15 +13,14 @@ import pytest
 from companion.errors import VegError
 from sitl.scenario import load_scenario
 from sitl.session import SessionConfig, SimError, SimSession
+from tests.netutil import free_port
 
 pytestmark = pytest.mark.sitl
 VEG = [sys.executable, "-m", "companion.cli.main", "sim"]
 
 
 def _port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+    return free_port()
 
 
 @pytest.mark.parametrize(("args", "needle"), [
