@@ -224,10 +224,18 @@ def _cmd_companion(args: argparse.Namespace) -> int:
         executor.origin = origin
 
     from companion.mission.executor import MissionStartProxy, is_mission_start
+    from companion.params import ParamServer
 
+    def param_changed(name: str, value: float) -> None:
+        executor.apply_param(name, value)
+
+    params = ParamServer(path=Path(args.params) if args.params else None,
+                         on_change=param_changed)
+    for name, value in params.values.items():
+        executor.apply_param(name, value)
     comps = [Heartbeat(1, 191), Heartbeat(1, 197), Heartbeat(1, 100), TimeSync(1, 191),
              server, OriginHome(Origin(), on_origin=new_origin), executor,
-             MissionStartProxy(executor)]
+             MissionStartProxy(executor), params]
     clock = WallClock()
     node = CompanionNode(clock, comps, links, Path(args.tlog_dir) if args.tlog_dir else None,
                          proxied={(1, 1): set(protocol.MESSAGE_TYPES)},
@@ -367,6 +375,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ground-station link, e.g. udpout:192.168.1.10:14550 (repeatable)")
     p.add_argument("--api", default="", help="API link for MAVSDK, e.g. udpin:0.0.0.0:14540")
     p.add_argument("--tlog-dir", default="", help="write a .tlog of every link here")
+    p.add_argument("--params", default="", help="YAML file that keeps the companion's params")
     p.add_argument("--duration", type=float, default=0.0, help="seconds (0: until Ctrl-C)")
     p.set_defaults(func=_cmd_companion)
 

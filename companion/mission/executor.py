@@ -60,6 +60,17 @@ class MissionExecutor:
         self._sent_cmd_s = -1.0
         self._mav = dialect.load()
         self.reached: list[int] = []
+        self.reached_m = REACHED_M
+        self.target_hz = TARGET_HZ
+
+    def apply_param(self, name: str, value: float) -> None:
+        """Companion parameters (companion.params) that tune the executor."""
+        if name == "EXEC_SPEED" and value > 0:
+            self.speed = value
+        elif name == "EXEC_REACHED_M":
+            self.reached_m = value
+        elif name == "EXEC_TARGET_HZ":
+            self.target_hz = value
 
     # ---- control ----
     def start(self) -> None:
@@ -161,7 +172,7 @@ class MissionExecutor:
         else:  # items the executor does not fly (e.g. DO_CHANGE_SPEED) are skipped
             return self._reached(now_s)
         out += self._stream_to(now_s, goal)
-        if math.dist(self.pos, goal) < REACHED_M:
+        if math.dist(self.pos, goal) < self.reached_m:
             hold = it.params[0] if it.command == MAV_CMD_NAV_WAYPOINT else 0.0
             if self._hold_until is None:
                 self._hold_until = now_s + hold
@@ -184,7 +195,7 @@ class MissionExecutor:
         """A point moving from the segment start toward ``goal`` at the mission speed."""
         if now_s < self._next_target_s:
             return []
-        self._next_target_s = now_s + 1.0 / TARGET_HZ
+        self._next_target_s = now_s + 1.0 / self.target_hz
         start = self._seg_start or self.pos
         length = math.dist(start, goal)
         if length < 1e-6:

@@ -87,3 +87,59 @@ def test_mission_upload_through_the_companion_is_served_in_the_autopilots_name(t
         comp.communicate(timeout=20)
         sim.terminate()
         sim.wait(timeout=20)
+
+
+def test_pymavlink_lists_and_sets_params_of_the_fc_and_the_companion(tmp_path):
+    import os
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    fc_port, gcs_port = free_port(), free_port(socket.SOCK_DGRAM)
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
+    sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--duration", "40",
+                            "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(3)
+    params_file = tmp_path / "companion_params.yaml"
+    comp = subprocess.Popen([*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}",
+                             "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--duration", "25",
+                             "--params", str(params_file)],
+                            cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+    def listing(compid):
+        gcs.mav.param_request_list_send(1, compid)
+        names, deadline = {}, time.monotonic() + 8
+        while time.monotonic() < deadline:
+            m = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+            if m and m.get_srcComponent() == compid:
+                names[m.param_id] = m.param_value
+                if len(names) == m.param_count:
+                    break
+        return names
+
+    def set_param(compid, name, value):
+        gcs.mav.param_set_send(1, compid, name.encode(), value,
+                               mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline:
+            m = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+            if m and m.get_srcComponent() == compid and m.param_id == name:
+                return m.param_value
+        return None
+
+    try:
+        gcs.wait_heartbeat(timeout=15)
+        fc = listing(1)
+        companion = listing(191)
+        assert "ATT_CTRL" in fc and "EXEC_SPEED" not in fc
+        assert set(companion) == {"EXEC_SPEED", "EXEC_REACHED_M", "EXEC_TARGET_HZ"}
+        assert set_param(191, "EXEC_REACHED_M", 0.3) == pytest.approx(0.3)
+        assert set_param(191, "EXEC_REACHED_M", 50.0) == pytest.approx(0.3)  # out of range
+        assert set_param(1, "LAND_SPEED", 0.6) == pytest.approx(0.6)
+    finally:
+        comp.terminate()
+        comp.wait(timeout=20)
+        sim.terminate()
+        sim.wait(timeout=20)
+    assert "EXEC_REACHED_M: 0.3" in params_file.read_text()
