@@ -212,8 +212,13 @@ class MissionExecutor:
 
 def is_mission_start(msg: Any) -> bool:
     """A ground station asking the autopilot (1, 1) to start the mission: DO_SET_MODE to PX4's
-    AUTO.MISSION (what MAVSDK's start_mission and QGroundControl send) or MISSION_START."""
-    if msg.get_type() != "COMMAND_LONG" or msg.target_system != 1 or \
+    AUTO.MISSION (what MAVSDK's start_mission, QGroundControl and pymavlink's ``set_mode``
+    send), MISSION_START, or the legacy SET_MODE message with AUTO.MISSION's custom mode."""
+    kind = msg.get_type()
+    if kind == "SET_MODE":
+        # SET_MODE has no component field: it addresses the whole system.
+        return msg.target_system == 1 and (msg.custom_mode & MODE_MASK) == MISSION_MODE
+    if kind != "COMMAND_LONG" or msg.target_system != 1 or \
             msg.target_component not in (0, 1):
         return False
     if msg.command == MAV_CMD_MISSION_START:
@@ -242,6 +247,8 @@ class MissionStartProxy:
         for msg in inbox:
             if is_mission_start(msg):
                 self.executor.start()
+                if msg.get_type() == "SET_MODE":
+                    continue  # SET_MODE has no acknowledgement; HEARTBEAT shows the mode
                 requester = (msg.get_srcSystem(), msg.get_srcComponent())
                 if self.executor.state == "idle":  # nothing to fly
                     out.append(self._mav.MAVLink_command_ack_message(msg.command, 4, 0, 0,
