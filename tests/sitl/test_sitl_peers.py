@@ -83,25 +83,29 @@ from companion.bench.mavproxy_env import VENV as MAVPROXY_VENV  # noqa: E402
 from companion.bench.mavproxy_env import mavproxy as _mavproxy  # noqa: E402
 
 
-def test_mavproxy_connects_fetches_params_arms(sim_tcp):
-    port, _ = sim_tcp
-    exe = _mavproxy()
+def _mavproxy_session(master: str, state_dir, script) -> str:
+    """Run MAVProxy on ``master``, typing each ``(wait_s, command)`` of ``script`` on its
+    console after waiting ``wait_s`` (a --cmd would run at once, before the link is up and
+    the estimator has settled); returns the console output after a last 5 s."""
     env = {**os.environ, "MAVLINK20": "1"}
-    # commands typed on MAVProxy's console once it sees the vehicle and its estimator has
-    # settled (a --cmd would run at once, before the attitude filter is ready)
     p = subprocess.Popen(
-        [str(exe), f"--master=tcp:127.0.0.1:{port}", f"--state-basedir={MAVPROXY_VENV}"],
+        [str(_mavproxy()), f"--master={master}", f"--state-basedir={state_dir}"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         env=env)
-    time.sleep(6)
-    p.stdin.write("param fetch\n")
-    p.stdin.flush()
-    time.sleep(6)
-    p.stdin.write("arm throttle\n")
-    p.stdin.flush()
+    for wait_s, command in script:
+        time.sleep(wait_s)
+        p.stdin.write(command + "\n")
+        p.stdin.flush()
     time.sleep(5)
     p.terminate()
     out, _ = p.communicate(timeout=20)
+    return out
+
+
+def test_mavproxy_connects_fetches_params_arms(sim_tcp):
+    port, _ = sim_tcp
+    out = _mavproxy_session(f"tcp:127.0.0.1:{port}", MAVPROXY_VENV,
+                            [(6, "param fetch"), (6, "arm throttle")])
     assert "Received" in out and "parameters" in out, out[-3000:]
     assert "ARMED" in out, out[-3000:]
 
@@ -126,24 +130,9 @@ def test_mavproxy_loads_a_mission_through_the_companion(tmp_path):
                              f"tcp:127.0.0.1:{fc_port}", "--gcs", f"udpin:127.0.0.1:{gcs_port}",
                              "--duration", "50"], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    exe = _mavproxy()
-    env = {**os.environ, "MAVLINK20": "1"}
     try:
-        # commands typed on MAVProxy's console once it sees the vehicle (a --cmd would run
-        # before the link is up)
-        p = subprocess.Popen(
-            [str(exe), f"--master=udpout:127.0.0.1:{gcs_port}", f"--state-basedir={tmp_path}"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-            env=env)
-        time.sleep(8)
-        p.stdin.write(f"wp load {wp}\n")
-        p.stdin.flush()
-        time.sleep(8)
-        p.stdin.write("wp list\n")
-        p.stdin.flush()
-        time.sleep(5)
-        p.terminate()
-        out, _ = p.communicate(timeout=20)
+        out = _mavproxy_session(f"udpout:127.0.0.1:{gcs_port}", tmp_path,
+                                [(8, f"wp load {wp}"), (8, "wp list")])
     finally:
         comp.terminate()
         sim.terminate()
