@@ -202,14 +202,17 @@ def _cmd_companion(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from companion.link.link import MavLink
+    from companion.link.signing import Signer, load_key
     from companion.link.timesync import TimeSync
     from companion.node import CompanionNode
     from companion.runtime.component import WallClock
     from companion.runtime.heartbeat import Heartbeat
 
-    links = {"fc": MavLink(args.fc)}
+    key = load_key(args.signing_key) if args.signing_key else None
+    links = {"fc": MavLink(args.fc, strip_signatures=True)}  # the FC link stays unsigned
     for i, conn in enumerate(args.gcs):
-        links[f"gcs{i}" if len(args.gcs) > 1 else "gcs"] = MavLink(conn)
+        signer = Signer(key, link_id=i + 1) if key is not None else None
+        links[f"gcs{i}" if len(args.gcs) > 1 else "gcs"] = MavLink(conn, signer=signer)
     if args.api:
         links["api"] = MavLink(args.api)
     from companion.mission import protocol
@@ -240,8 +243,8 @@ def _cmd_companion(args: argparse.Namespace) -> int:
     node = CompanionNode(clock, comps, links, Path(args.tlog_dir) if args.tlog_dir else None,
                          proxied={(1, 1): set(protocol.MESSAGE_TYPES)},
                          intercept=is_mission_start)
-    print(f"veg companion: FC {args.fc}, GCS {', '.join(args.gcs) or '-'}, "
-          f"API {args.api or '-'}", flush=True)
+    print(f"veg companion: FC {args.fc}, GCS {', '.join(args.gcs) or '-'}"
+          f"{' (signed)' if key is not None else ''}, API {args.api or '-'}", flush=True)
     import select
 
     next_status = 5.0
@@ -254,7 +257,8 @@ def _cmd_companion(args: argparse.Namespace) -> int:
                 next_status += 5.0
                 print(json.dumps({"t_s": round(clock.now_s(), 1), "links": {
                     k: {f: v[f] for f in ("rx_msgs", "tx_msgs", "bad_crc", "dropped_bytes",
-                                          "no_route")} for k, v in node.router.stats().items()
+                                          "no_route", "bad_signature", "unsigned_refused")}
+                    for k, v in node.router.stats().items()
                 }}), flush=True)
     except KeyboardInterrupt:
         pass
@@ -376,6 +380,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--api", default="", help="API link for MAVSDK, e.g. udpin:0.0.0.0:14540")
     p.add_argument("--tlog-dir", default="", help="write a .tlog of every link here")
     p.add_argument("--params", default="", help="YAML file that keeps the companion's params")
+    p.add_argument("--signing-key", default="",
+                   help="MAVLink 2 signing on the GCS links: key file (32 bytes, 64 hex digits "
+                        "or a passphrase line, as MAVProxy's `signing setup`)")
     p.add_argument("--duration", type=float, default=0.0, help="seconds (0: until Ctrl-C)")
     p.set_defaults(func=_cmd_companion)
 

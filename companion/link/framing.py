@@ -37,14 +37,16 @@ class FrameCounters:
     rx_frames: int = 0
     bad_crc: int = 0
     unknown_id: int = 0
-    bad_signature: int = 0
+    bad_signature: int = 0  # signed, but not with our key (or replayed)
+    unsigned_refused: int = 0  # unsigned on a link that requires signing
     truncated: int = 0
     dropped_bytes: int = 0
 
     @property
     def rejected(self) -> int:
         """Frames thrown away for any reason (CRC, unknown id, truncation, signature)."""
-        return self.bad_crc + self.unknown_id + self.truncated + self.bad_signature
+        return (self.bad_crc + self.unknown_id + self.truncated + self.bad_signature
+                + self.unsigned_refused)
 
     def as_dict(self) -> dict[str, int]:
         """Counters as a plain dict (for logs, JSON and the CLI)."""
@@ -153,7 +155,10 @@ class FrameScanner:
             try:
                 msg = self.codec.decode(frame)
             except self.codec.module.MAVError:  # CRC was good: a bad or missing signature
-                self.counters.bad_signature += 1
+                if sig_len:
+                    self.counters.bad_signature += 1
+                else:
+                    self.counters.unsigned_refused += 1
                 continue
             self.counters.rx_frames += 1
             out.append(msg)

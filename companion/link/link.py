@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from companion.link import signing
 from companion.link.framing import Codec, FrameScanner
 from companion.link.transports import Endpoint, Transport, open_transport
 
@@ -21,6 +22,8 @@ class LinkStats:
     bad_crc: int
     unknown_id: int
     bad_signature: int
+    unsigned_refused: int
+    signed: bool
     dropped_bytes: int
     tx_dropped_bytes: int
     reconnects: int
@@ -36,13 +39,23 @@ class MavLink:
         An open transport, or a connection string to open.
     codec
         Codec used to decode frames (and to pack messages given to :meth:`send`).
+    signer
+        Sign every frame sent and refuse unsigned or wrongly signed frames received
+        (MAVLink 2 signing, :mod:`companion.link.signing`).
+    strip_signatures
+        Send frames without their signature (a link that stays unsigned, like the FC's).
     """
 
-    def __init__(self, transport: Transport | str | Endpoint, codec: Codec | None = None) -> None:
+    def __init__(self, transport: Transport | str | Endpoint, codec: Codec | None = None,
+                 signer: signing.Signer | None = None, strip_signatures: bool = False) -> None:
         self.transport = (
             transport if isinstance(transport, Transport) else open_transport(transport)
         )
         self.codec = codec or Codec()
+        self.signer = signer
+        self.strip_signatures = strip_signatures
+        if signer is not None:
+            signer.configure(self.codec.mav)
         self.scanner = FrameScanner(self.codec)
         self.tx_msgs = 0
         self.tx_bytes = 0
@@ -63,6 +76,11 @@ class MavLink:
 
     def send_frame(self, frame: bytes) -> None:
         """Send an already packed frame (e.g. one being forwarded unchanged)."""
+        if self.signer is not None or (self.strip_signatures and signing.is_signed(frame)):
+            crc_extra = self.codec.crc_extra(frame[7] | frame[8] << 8 | frame[9] << 16)
+            if crc_extra is not None:  # always known: the frame was decoded by this dialect
+                frame = (self.signer.sign(frame, crc_extra) if self.signer is not None
+                         else signing.strip(frame, crc_extra))
         self.tx_msgs += 1
         self.tx_bytes += len(frame)
         self.transport.write(frame)
@@ -79,6 +97,8 @@ class MavLink:
             bad_crc=c.bad_crc,
             unknown_id=c.unknown_id,
             bad_signature=c.bad_signature,
+            unsigned_refused=c.unsigned_refused,
+            signed=self.signer is not None,
             dropped_bytes=c.dropped_bytes,
             tx_dropped_bytes=self.transport.tx_dropped_bytes,
             reconnects=self.transport.reconnects,

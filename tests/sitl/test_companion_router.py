@@ -143,3 +143,53 @@ def test_pymavlink_lists_and_sets_params_of_the_fc_and_the_companion(tmp_path):
         sim.terminate()
         sim.wait(timeout=20)
     assert "EXEC_REACHED_M: 0.3" in params_file.read_text()
+
+
+def test_signed_gcs_link_with_a_pymavlink_ground_station(tmp_path):
+    """`veg companion --signing-key`: a pymavlink GCS set up as MAVProxy's `signing setup`
+    gets signed telemetry and answers to its signed commands; its unsigned commands are
+    refused and counted."""
+    os.environ["MAVLINK20"] = "1"
+    import hashlib
+    import json
+
+    from pymavlink import mavutil
+
+    key_file = tmp_path / "gcs.key"
+    key_file.write_text("veg signing passphrase\n")
+    key = hashlib.sha256(b"veg signing passphrase").digest()
+    fc_port, gcs_port = free_port(), free_port(socket.SOCK_DGRAM)
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
+    gcs.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
+    sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--mocap", "--duration", "40",
+                            "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(3)
+    comp = subprocess.Popen([*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}",
+                             "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--duration", "25",
+                             "--signing-key", str(key_file)],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def request_version() -> object:
+        gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                  mavutil.mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                  0, 0, 0, 0, 0, 0)
+        return gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
+
+    try:
+        hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=15,
+                            condition="HEARTBEAT.get_srcComponent()==1")
+        assert hb is not None and gcs.mav.signing.goodsig_count > 0  # the FC's, signed
+        ack = request_version()
+        assert ack is not None and ack.result == 0
+        gcs.mav.signing.sign_outgoing = False
+        assert request_version() is None  # unsigned: refused by the companion
+        assert request_version() is None
+    finally:
+        comp.terminate()
+        out, err = comp.communicate(timeout=20)
+        sim.terminate()
+        sim.wait(timeout=20)
+    final = json.loads(next(line for line in out.splitlines() if '"final"' in line))["final"]
+    assert final["gcs"]["unsigned_refused"] >= 2 and final["gcs"]["signed"] is True, err
+    assert final["fc"]["bad_signature"] == 0
