@@ -118,7 +118,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
             raise RuntimeError(name)
 
     # the companion side: mission server (in the autopilot's name) and executor
-    server = MissionServer(1, 1)
+    server = MissionServer(1, 1, validate=lambda items, mtype: executor.validate(items, mtype))
     gcs_codec, srv_codec, scan = Codec(255, 190), Codec(1, 1), FrameScanner()
 
     def exchange(msgs):  # a ground station uploading: every message packed and parsed

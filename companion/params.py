@@ -34,6 +34,8 @@ TABLE = (
     ParamSpec("EXEC_SPEED", 0.0, 0.0, 5.0, "m/s", "Mission speed override (0: the mission's)"),
     ParamSpec("EXEC_REACHED_M", 0.2, 0.05, 2.0, "m", "Waypoint reached within this distance"),
     ParamSpec("EXEC_TARGET_HZ", 20.0, 5.0, 50.0, "Hz", "Position-target stream rate"),
+    ParamSpec("EXEC_ALT_MAX_M", 30.0, 1.0, 120.0, "m",
+              "Uploaded positions higher above the origin are refused"),
 )
 assert all(len(p.name) <= 16 for p in TABLE)
 

@@ -220,7 +220,8 @@ def _cmd_companion(args: argparse.Namespace) -> int:
     from companion.mission.origin import OriginHome
     from companion.mission.schema import Origin
 
-    server = protocol.MissionServer(1, 1)
+    server = protocol.MissionServer(1, 1, validate=lambda items, mtype: executor.validate(
+        items, mtype))
     executor = MissionExecutor(server.store, Origin())
 
     def new_origin(origin: Origin) -> None:

@@ -4,7 +4,13 @@ Sans-I/O component (nav/mission, comp 191). Started by MAV_CMD_MISSION_START (or
 :meth:`start`); then: arm if needed, stream a hold target, switch the FC to AUTO.MISSION
 (PX4 encoding), take off, go to each waypoint along a straight line at the mission speed
 (position targets with velocity feed-forward, SET_POSITION_TARGET_LOCAL_NED at 20 Hz), hold
-where asked, and land with MAV_CMD_NAV_LAND at the landing item. Progress goes out as
+where asked (a waypoint's hold time, NAV_LOITER_TIME), return to where the mission started
+and land (NAV_RETURN_TO_LAUNCH), and land with MAV_CMD_NAV_LAND at the landing item.
+Altitudes follow the item's frame: AMSL for GLOBAL(_INT), above the origin for
+GLOBAL_RELATIVE_ALT(_INT). An item 0 that is a waypoint in an AMSL frame ahead of the
+takeoff is the home line of the QGC WPL format (ArduPilot's item 0, which MAVProxy's
+``wp load`` sends): it is skipped with a STATUSTEXT, never flown. Uploads whose positions lie
+above EXEC_ALT_MAX_M (or below the origin) are refused with the reason. Progress goes out as
 MISSION_CURRENT, MISSION_ITEM_REACHED and STATUSTEXT. When the FC leaves the mission on its
 own (a failsafe: hold, land, motor loss) the executor stops streaming and says why.
 Waypoints go straight ("through the planner when one is configured": issue 7).
@@ -33,6 +39,27 @@ OVER_ZONE_M = 0.06  # settle this close over a landing zone before descending
 MISSION_MODE = (4 << 16) | (4 << 24)  # PX4 AUTO.MISSION
 MODE_MASK = 0xFFFF0000
 MAV_CMD_MISSION_START = 300
+MAV_CMD_NAV_LOITER_TIME = 19
+MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
+AMSL_FRAMES = (0, 5)  # MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT
+ALT_MAX_M = 30.0  # default ceiling above the origin for uploaded positions
+POSITION_COMMANDS = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_LOITER_TIME)
+
+
+def is_home_line(items: Sequence[Item], index: int) -> bool:
+    """Is ``items[index]`` the home line of the WPL/ArduPilot convention?
+
+    That is item 0, a NAV_WAYPOINT with an AMSL altitude, followed by a NAV_TAKEOFF with no
+    other waypoint in between; ArduPilot never flies its item 0 either.
+    """
+    if index != 0 or not items:
+        return False
+    it = items[0]
+    later = [x.command for x in items[1:]]
+    if it.command != MAV_CMD_NAV_WAYPOINT or it.frame not in AMSL_FRAMES \
+            or MAV_CMD_NAV_TAKEOFF not in later:
+        return False
+    return MAV_CMD_NAV_WAYPOINT not in later[: later.index(MAV_CMD_NAV_TAKEOFF)]
 POS_VEL_YAW_MASK = 0b0000_1001_1100_0000  # use position, velocity, yaw
 
 
@@ -58,6 +85,8 @@ class MissionExecutor:
         self._land_alt = 0.0
         self._next_target_s = 0.0
         self._sent_cmd_s = -1.0
+        self.home = None  # where the mission started (NED): the return point
+        self.alt_max_m = ALT_MAX_M
         self._mav = dialect.load()
         self.reached: list[int] = []
         self.reached_m = REACHED_M
@@ -71,6 +100,21 @@ class MissionExecutor:
             self.reached_m = value
         elif name == "EXEC_TARGET_HZ":
             self.target_hz = value
+        elif name == "EXEC_ALT_MAX_M":
+            self.alt_max_m = value
+
+    def validate(self, items: list[Item], mission_type: int = 0) -> str | None:
+        """Why an uploaded mission cannot be flown (None: it can); the mission server's check."""
+        if mission_type != 0:
+            return None
+        for i, it in enumerate(items):
+            if it.command not in POSITION_COMMANDS or is_home_line(items, i):
+                continue
+            up_m = -self._item_ned(it)[2]
+            if not -0.5 <= up_m <= self.alt_max_m:
+                return (f"item {it.seq} at {up_m:.0f} m above origin, "
+                        f"limit 0..{self.alt_max_m:g} m")
+        return None
 
     # ---- control ----
     def start(self) -> None:
@@ -84,7 +128,8 @@ class MissionExecutor:
 
     def _item_ned(self, it: Item) -> tuple[float, float, float]:
         n, e = global_to_ned(self.origin, it.x / 1e7, it.y / 1e7)
-        return n, e, -it.z
+        above_origin_m = it.z - self.origin.alt_m if it.frame in AMSL_FRAMES else it.z
+        return n, e, -above_origin_m
 
     def _cmd(self, command: int, *params: float) -> Any:
         p = list(params) + [0.0] * (7 - len(params))
@@ -121,6 +166,7 @@ class MissionExecutor:
         if self.state == "arming":
             if self.armed:
                 self.state = "hold"
+                self.home = self.pos
             elif now_s - self._sent_cmd_s > 0.5:
                 self._sent_cmd_s = now_s
                 out.append(self._cmd(400, 1))
@@ -154,8 +200,14 @@ class MissionExecutor:
             self.state = "done"
             return [self._text("Mission: complete")]
         it = items[self.index]
-        if it.command == MAV_CMD_NAV_LAND:
-            n, e, _ = self._item_ned(it)
+        if is_home_line(items, self.index):
+            return [*self._reached(now_s),
+                    self._text(f"Mission: item {it.seq} is a home line, skipped")]
+        if it.command in (MAV_CMD_NAV_LAND, MAV_CMD_NAV_RETURN_TO_LAUNCH):
+            if it.command == MAV_CMD_NAV_LAND:
+                n, e, _ = self._item_ned(it)
+            else:  # PX4's RTL: back over where the mission started, at this altitude, land
+                n, e = (self.home or self.pos)[:2]
             if self._hold_until is None:  # the zone's altitude is the one we fly at
                 self._land_alt = self.pos[2]
                 self._hold_until = now_s
@@ -167,13 +219,16 @@ class MissionExecutor:
             return [*out, self._text("Mission: landing")]
         if it.command == MAV_CMD_NAV_TAKEOFF:
             goal = (self._seg_start[0], self._seg_start[1], -it.z)
-        elif it.command == MAV_CMD_NAV_WAYPOINT:
+        elif it.command in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LOITER_TIME):
             goal = self._item_ned(it)
+            if it.command == MAV_CMD_NAV_LOITER_TIME and it.x == 0 and it.y == 0:
+                goal = (*self._seg_start[:2], goal[2])  # no position given: loiter here
         else:  # items the executor does not fly (e.g. DO_CHANGE_SPEED) are skipped
             return self._reached(now_s)
         out += self._stream_to(now_s, goal)
         if math.dist(self.pos, goal) < self.reached_m:
-            hold = it.params[0] if it.command == MAV_CMD_NAV_WAYPOINT else 0.0
+            hold = it.params[0] if it.command in (MAV_CMD_NAV_WAYPOINT,
+                                                  MAV_CMD_NAV_LOITER_TIME) else 0.0
             if self._hold_until is None:
                 self._hold_until = now_s + hold
             if now_s >= self._hold_until:

@@ -40,7 +40,11 @@ SUPPORTED = {
 }
 NAV_COMMANDS = {MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_LAND, 19,
                 MAV_CMD_NAV_RALLY_POINT}
-FRAMES = {0, 3, 5, 6, 1, 2}  # GLOBAL(_INT), GLOBAL_RELATIVE_ALT(_INT), LOCAL_NED, MISSION
+# Positions come in the global frames only (as in PX4's missions): GLOBAL(_INT) altitudes are
+# AMSL, GLOBAL_RELATIVE_ALT(_INT) altitudes are above the origin. MAV_FRAME_MISSION (2) is for
+# items without a position.
+NAV_FRAMES = {0, 3, 5, 6}
+FRAMES = NAV_FRAMES | {2}
 
 #: Mission message types the router must hand to this component rather than to the FC.
 MESSAGE_TYPES = ("MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST",
@@ -199,7 +203,7 @@ class MissionServer:
                         mav.MAV_SEVERITY_WARNING,
                         f"Mission item {msg.seq}: command {msg.command} unsupported".encode(),
                         0, 0)]
-        if msg.frame not in FRAMES:
+        if msg.frame not in (NAV_FRAMES if msg.command in NAV_COMMANDS else FRAMES):
             self.upload = None
             return [self._ack(peer, mav.MAV_MISSION_UNSUPPORTED_FRAME, mtype)]
         # NaN params mean "default" (MAVLink spec; MAVSDK sends them); a position must be real

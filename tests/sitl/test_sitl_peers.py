@@ -4,6 +4,7 @@ script and MAVProxy connect, read parameters, arm and disarm."""
 from __future__ import annotations
 
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -110,9 +111,12 @@ def test_mavproxy_connects_fetches_params_arms(sim_tcp):
     assert "ARMED" in out, out[-3000:]
 
 
-def test_mavproxy_loads_a_mission_through_the_companion(tmp_path):
-    """MAVProxy `wp load` against veg companion (in front of veg sim): the companion's
-    mission server answers for the autopilot."""
+def test_mavproxy_loads_a_mission_arms_and_sets_the_mission_mode(tmp_path):
+    """MAVProxy against veg companion (in front of veg sim): `wp load` (the companion's
+    mission server answers for the autopilot; the file's home line is not flown), `arm
+    throttle`, then the mission mode. MAVProxy 1.8.75's `mode MISSION` cannot set a PX4 mode
+    (it puts PX4's (base, main, sub) tuple into param1), so the mode is set as MAVProxy users
+    do for PX4: `long DO_SET_MODE 29 4 4` (custom | auto | guided | stabilize, AUTO, MISSION)."""
     from companion.mission.convert import to_waypoints_text
     from companion.mission.schema import load_mission
 
@@ -122,17 +126,18 @@ def test_mavproxy_loads_a_mission_through_the_companion(tmp_path):
     fc_port = free_port()
     gcs_port = free_port(socket.SOCK_DGRAM)
     sim = subprocess.Popen([sys.executable, "-m", "companion.cli.main", "sim", "--world", "maze",
-                            "--duration", "60", "--fc", f"tcpin:127.0.0.1:{fc_port}",
+                            "--mocap", "--duration", "120", "--fc", f"tcpin:127.0.0.1:{fc_port}",
                             "--out", str(tmp_path / "s")], cwd=REPO,
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(3)
     comp = subprocess.Popen([sys.executable, "-m", "companion.cli.main", "companion", "--fc",
                              f"tcp:127.0.0.1:{fc_port}", "--gcs", f"udpin:127.0.0.1:{gcs_port}",
-                             "--duration", "50"], cwd=REPO,
+                             "--duration", "100"], cwd=REPO,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         out = _mavproxy_session(f"udpout:127.0.0.1:{gcs_port}", tmp_path,
-                                [(8, f"wp load {wp}"), (8, "wp list")])
+                                [(8, f"wp load {wp}"), (5, "arm throttle"),
+                                 (2, "long DO_SET_MODE 29 4 4"), (12, "status LOCAL_POSITION_NED")])
     finally:
         comp.terminate()
         sim.terminate()
@@ -140,4 +145,10 @@ def test_mavproxy_loads_a_mission_through_the_companion(tmp_path):
         sim.wait(timeout=20)
     n = len(wp.read_text().splitlines()) - 1
     assert f"Loaded {n} waypoints" in out, out[-3000:]
-    assert f"Sent all {n} waypoints" in out, out[-3000:]
+    assert f"Sent all {n} waypoints" in out and "TYPE_MISSION: ACCEPTED" in out, out[-3000:]
+    assert "ARMED" in out and "Mode MISSION" in out, out[-3000:]
+    assert "DO_SET_MODE: ACCEPTED" in out, out[-3000:]
+    # 12 s into the mission: taken off to the mission altitude, not to the home line's 488 m
+    z = [float(v) for v in re.findall(r"LOCAL_POSITION_NED \{.*? z : ([-0-9.e]+)", out)]
+    takeoff_alt = m.takeoff_alt_m
+    assert z and -takeoff_alt - 0.5 < z[-1] < -0.5, out[-3000:]
