@@ -133,7 +133,8 @@ def test_pymavlink_lists_and_sets_params_of_the_fc_and_the_companion(tmp_path):
         fc = listing(1)
         companion = listing(191)
         assert "ATT_CTRL" in fc and "EXEC_SPEED" not in fc
-        assert set(companion) == {"EXEC_SPEED", "EXEC_REACHED_M", "EXEC_TARGET_HZ"}
+        assert set(companion) == {"EXEC_SPEED", "EXEC_REACHED_M", "EXEC_TARGET_HZ",
+                                  "EXEC_ALT_MAX_M"}
         assert set_param(191, "EXEC_REACHED_M", 0.3) == pytest.approx(0.3)
         assert set_param(191, "EXEC_REACHED_M", 50.0) == pytest.approx(0.3)  # out of range
         assert set_param(1, "LAND_SPEED", 0.6) == pytest.approx(0.6)
@@ -193,3 +194,80 @@ def test_signed_gcs_link_with_a_pymavlink_ground_station(tmp_path):
     final = json.loads(next(line for line in out.splitlines() if '"final"' in line))["final"]
     assert final["gcs"]["unsigned_refused"] >= 2 and final["gcs"]["signed"] is True, err
     assert final["fc"]["bad_signature"] == 0
+
+
+def test_companion_restart_resyncs_with_a_flying_fc_without_a_motor_jump(tmp_path):
+    """Kill the companion (SIGKILL) while the vehicle hovers, start it again: the FC holds
+    through the gap (its link-loss failsafe), the new companion picks the running FC up
+    (heartbeats, telemetry, commands) and nothing it sends makes the motors jump."""
+    import itertools
+    import signal
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    fc_port, api_port = free_port(), free_port(socket.SOCK_DGRAM)
+    sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--mocap", "--duration", "90",
+                            "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(3)
+    cmd = [*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}", "--api",
+           f"udpin:127.0.0.1:{api_port}", "--duration", "60"]
+    first = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    second = None
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{api_port}", source_system=255)
+
+    def command(c, *p):
+        p = list(p) + [0.0] * (7 - len(p))
+        for _ in range(3):  # senders retry (DESIGN.md §4)
+            gcs.mav.command_long_send(1, 1, c, 0, *p)
+            ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0,
+                                 condition=f"COMMAND_ACK.command=={c}")
+            if ack is not None:
+                return ack.result
+        return None
+
+    def watch(seconds):
+        """SERVO_OUTPUT_RAW, LOCAL_POSITION_NED z and FC heartbeats for ``seconds``."""
+        pwm, z, hb = [], [], []
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            gcs.mav.heartbeat_send(6, 8, 0, 0, 0)  # a GCS heartbeat teaches the route back
+            for _ in range(200):
+                m = gcs.recv_match(blocking=True, timeout=0.05)
+                if m is None:
+                    break
+                if m.get_type() == "SERVO_OUTPUT_RAW":
+                    pwm.append((m.servo1_raw, m.servo2_raw, m.servo3_raw, m.servo4_raw))
+                elif m.get_type() == "LOCAL_POSITION_NED":
+                    z.append(m.z)
+                elif m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
+                    hb.append(m)
+        return pwm, z, hb
+
+    try:
+        watch(3)
+        assert command(400, 1) == 0  # arm
+        assert command(22, 0, 0, 0, 0, 0, 0, 1.0) == 0  # take off to 1 m, then hold
+        _, z, _ = watch(8)
+        assert z and z[-1] < -0.8
+        first.send_signal(signal.SIGKILL)
+        first.wait(timeout=10)
+        time.sleep(1.5)  # beyond FS_HB_TIMEOUT: the FC is in its link-loss hold now
+        second = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL)
+        pwm, z, hb = watch(8)
+        assert len(pwm) > 50 and hb, "no telemetry through the restarted companion"
+        assert all(h.base_mode & 128 for h in hb[-3:])  # still armed, still flying
+        assert min(z) < -0.7 and max(z) < -0.5, z  # never sank towards the floor
+        steps = [max(abs(a - b) for a, b in zip(p, q, strict=True))
+                 for p, q in itertools.pairwise(pwm)]
+        assert max(steps) < 150, max(steps)  # us between 20 ms samples: no motor jump
+        assert command(21) == 0  # the new companion carries commands again: land
+    finally:
+        for p in (first, second):
+            if p is not None and p.poll() is None:
+                p.terminate()
+                p.wait(timeout=20)
+        sim.terminate()
+        sim.wait(timeout=20)
