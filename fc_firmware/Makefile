@@ -15,7 +15,11 @@ AVR_CC := avr-gcc
 AVR_MCU := atmega328p
 # -fno-inline and -mcall-prologues: every float operation is a library call on the AVR, so
 # inlined copies cost flash and buy little time (measured: -4 KB against plain -Os -flto).
-AVR_OPT := -Os -flto -mcall-prologues -fno-inline -ffunction-sections -fdata-sections
+# -fshort-enums -mstrict-X -fno-gcse -fno-tree-dominator-opts: -574 B together (measured on
+# this code with avr-gcc 5.4; GCSE and the dominator pass hoist float loads into registers
+# that then spill around the soft-float calls).
+AVR_OPT := -Os -flto -mcall-prologues -fno-inline -ffunction-sections -fdata-sections \
+  -fshort-enums -mstrict-X -fno-gcse -fno-tree-dominator-opts
 AVR_CFLAGS := $(CFLAGS_COMMON) -DF_CPU=16000000UL $(AVR_OPT) \
   -include hal/avr/fc_platform_avr.h -Wno-double-promotion -Ihal/avr
 AVR_LDFLAGS := -Wl,--gc-sections -Wl,--relax
