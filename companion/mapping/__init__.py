@@ -1,0 +1,1 @@
+"""Mapping and planning: occupancy grid from map points, shortest paths, trajectories."""

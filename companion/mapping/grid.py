@@ -1,0 +1,127 @@
+"""2-D probabilistic occupancy grid from sparse 3-D map points (VIO landmarks).
+
+Each cell holds the log-odds of being occupied (Thrun, Burgard & Fox, *Probabilistic
+Robotics*, 2005, §9.2: l += l_hit on a hit, l += l_miss along the ray, clamped). Points in
+the height band are hits; the cells a camera ray crosses on its way to a point are misses,
+so a spurious point in a corridor is cleared again by the rays that later pass through it,
+while a wall seen once stays: nothing decays without evidence. A cell never observed keeps
+l = 0 exactly and is *unknown*; planning is optimistic through unknown space and replans as
+the map grows. Inflation by the vehicle radius + margin uses the Euclidean distance
+transform (scipy.ndimage.distance_transform_edt).
+
+Cells: row = north index, col = east index, cell (0, 0) has its corner at ``origin_ne``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+from skimage.draw import line as raster_line
+
+from companion.errors import VegError
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Where the grid lies and how fine it is."""
+
+    origin_ne: tuple[float, float] = (0.0, 0.0)  # north, east of the corner of cell (0, 0) [m]
+    size_m: tuple[float, float] = (10.0, 10.0)  # north, east extent [m]
+    cell_m: float = 0.1
+    band_up_m: tuple[float, float] = (0.3, 2.0)  # heights above the origin that are obstacles
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(rows, cols) of the grid."""
+        return (math.ceil(self.size_m[0] / self.cell_m), math.ceil(self.size_m[1] / self.cell_m))
+
+
+L_HIT = 0.85  # log(0.7 / 0.3): one hit makes a cell occupied
+L_MISS = -0.4  # log(0.4 / 0.6): about three passing rays clear one spurious hit
+L_MIN, L_MAX = -2.0, 3.5
+L_OCCUPIED = 0.5
+
+
+class OccupancyGrid:
+    """Log-odds occupancy grid updated from map points and the camera position."""
+
+    def __init__(self, spec: GridSpec = GridSpec()) -> None:
+        if not spec.cell_m > 0:
+            raise VegError(f"occupancy grid: cell size {spec.cell_m} m must be > 0")
+        self.spec = spec
+        self.logodds = np.zeros(spec.shape, dtype=np.float32)
+        self.outside = 0  # points that fell outside the grid
+
+    def cell(self, n_m: float, e_m: float) -> tuple[int, int]:
+        """(row, col) of a north/east position (may be outside the grid)."""
+        o, c = self.spec.origin_ne, self.spec.cell_m
+        return math.floor((n_m - o[0]) / c), math.floor((e_m - o[1]) / c)
+
+    def center(self, row: int, col: int) -> tuple[float, float]:
+        """North/east of a cell's centre."""
+        o, c = self.spec.origin_ne, self.spec.cell_m
+        return o[0] + (row + 0.5) * c, o[1] + (col + 0.5) * c
+
+    def inside(self, row: int, col: int) -> bool:
+        """Is (row, col) a cell of this grid?"""
+        rows, cols = self.logodds.shape
+        return 0 <= row < rows and 0 <= col < cols
+
+    def update(self, points_ned: np.ndarray, camera_ned: tuple[float, float, float]) -> int:
+        """Fuse one set of map points seen from ``camera_ned``; returns the hits used.
+
+        Every ray clears the cells it crosses; only points inside the height band are hits
+        (floor and ceiling points carve free space but no walls). Non-finite points are
+        skipped.
+        """
+        pts = np.asarray(points_ned, dtype=float).reshape(-1, 3)
+        lo, hi = self.spec.band_up_m
+        cam = self.cell(camera_ned[0], camera_ned[1])
+        miss = np.zeros(self.logodds.shape, dtype=bool)
+        hit = np.zeros(self.logodds.shape, dtype=bool)
+        rows, cols = self.logodds.shape
+        used = 0
+        for n, e, d in pts:
+            if not (math.isfinite(n) and math.isfinite(e) and math.isfinite(d)):
+                continue
+            r, c = self.cell(n, e)
+            in_band = lo <= -d <= hi
+            rr, cc = raster_line(cam[0], cam[1], r, c)
+            keep = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
+            # the ray's cells before the end point are free; the end point is the landmark
+            miss[rr[:-1][keep[:-1]], cc[:-1][keep[:-1]]] = True
+            if not self.inside(r, c):
+                self.outside += 1
+                continue
+            if in_band:
+                hit[r, c] = True
+                used += 1
+        miss &= ~hit
+        self.logodds[miss] = np.maximum(self.logodds[miss] + L_MISS, L_MIN)
+        self.logodds[hit] = np.minimum(self.logodds[hit] + L_HIT, L_MAX)
+        return used
+
+    def occupied(self) -> np.ndarray:
+        """Cells believed occupied."""
+        return self.logodds > L_OCCUPIED
+
+    def known(self) -> np.ndarray:
+        """Cells with any evidence (the rest is unknown)."""
+        return self.logodds != 0.0
+
+    def blocked(self, radius_m: float, unknown_is_free: bool = True) -> np.ndarray:
+        """Cells the vehicle's centre may not enter: within ``radius_m`` of an occupied cell
+        (and unknown cells too, unless ``unknown_is_free``: optimistic planning)."""
+        return inflate(self.occupied() if unknown_is_free else self.occupied() | ~self.known(),
+                       radius_m, self.spec.cell_m)
+
+
+def inflate(occupied: np.ndarray, radius_m: float, cell_m: float) -> np.ndarray:
+    """Cells whose centre lies within ``radius_m`` of an occupied cell's centre (EDT)."""
+    if not occupied.any():
+        return np.zeros_like(occupied, dtype=bool)
+    dist_m = distance_transform_edt(~occupied) * cell_m
+    return dist_m <= radius_m + 1e-9  # 3 * 0.1 is 0.30000000000000004
