@@ -19,6 +19,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "companion.bench.sitl_bench",
         "simulator real-time factor without and with the camera (640x480, 320x240)",
     ),
+    "planner": (
+        "companion.bench.planner_bench",
+        "grid Dijkstra/A* vs skimage MCP_Geometric vs pure Python on 100², 1000², 2000²",
+    ),
     "link": (
         "companion.bench.link_bench",
         "link layer msgs/s and latency over codec, in-process, UDP, TCP and pty serial",

@@ -86,6 +86,21 @@ def test_bench_link_quick_writes_design_json(tmp_path):
 
 
 @pytest.mark.slow
+def test_bench_planner_quick_compares_costs_and_writes_a_figure(tmp_path):
+    import os
+
+    env = {**os.environ, "VEG_RESULTS_DIR": str(tmp_path)}
+    r = veg("bench", "planner", "--quick", "--seed", "2", env=env)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "bench" / "planner.json").read_text())["metrics"]
+    for grid in ("maze100", "random100", "maze1000", "random1000"):
+        assert m[f"{grid}_cost_equal_skimage"] == 1
+        assert m[f"{grid}_astar_cost_cells"] >= m[f"{grid}_skimage_mcp_cost_cells"] - 1e-6
+    assert m["maze100_cost_equal_reference"] == 1 and m["random100_cost_equal_reference"] == 1
+    assert (tmp_path / "bench" / "planner.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
 @pytest.mark.sitl
 def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as gcs:
