@@ -13,7 +13,10 @@ takeoff is the home line of the QGC WPL format (ArduPilot's item 0, which MAVPro
 above EXEC_ALT_MAX_M (or below the origin) are refused with the reason. Progress goes out as
 MISSION_CURRENT, MISSION_ITEM_REACHED and STATUSTEXT. When the FC leaves the mission on its
 own (a failsafe: hold, land, motor loss) the executor stops streaming and says why.
-Waypoints go straight ("through the planner when one is configured": issue 7).
+With a navigator (companion.mapping.navigator) every horizontal move goes through the
+planner on the occupancy grid (replanned at 1 Hz and when the map blocks the path), and
+uploads are checked against the map (a position inside an obstacle or unreachable from the
+item before is refused with the reason); without one, waypoints go straight.
 """
 
 from __future__ import annotations
@@ -67,7 +70,7 @@ class MissionExecutor:
     """Runs the mission in ``store`` on the FC (system 1, component 1)."""
 
     def __init__(self, store: MissionStore, origin: Origin, speed_m_s: float = 0.8,
-                 system_id: int = 1, component_id: int = 191) -> None:
+                 system_id: int = 1, component_id: int = 191, navigator=None) -> None:
         self.store = store
         self.origin = origin
         self.speed = speed_m_s
@@ -86,6 +89,8 @@ class MissionExecutor:
         self._next_target_s = 0.0
         self._sent_cmd_s = -1.0
         self.home = None  # where the mission started (NED): the return point
+        self.navigator = navigator  # companion.mapping.navigator.Navigator, or None
+        self._nav_goal = None
         self.alt_max_m = ALT_MAX_M
         self._mav = dialect.load()
         self.reached: list[int] = []
@@ -107,13 +112,23 @@ class MissionExecutor:
         """Why an uploaded mission cannot be flown (None: it can); the mission server's check."""
         if mission_type != 0:
             return None
+        prev = self.pos[:2] if self.pos is not None else None
         for i, it in enumerate(items):
             if it.command not in POSITION_COMMANDS or is_home_line(items, i):
                 continue
-            up_m = -self._item_ned(it)[2]
-            if not -0.5 <= up_m <= self.alt_max_m:
-                return (f"item {it.seq} at {up_m:.0f} m above origin, "
+            n, e, d = self._item_ned(it)
+            if not -0.5 <= -d <= self.alt_max_m:
+                return (f"item {it.seq} at {-d:.0f} m above origin, "
                         f"limit 0..{self.alt_max_m:g} m")
+            if self.navigator is None or it.command == MAV_CMD_NAV_TAKEOFF:
+                continue
+            if it.command == MAV_CMD_NAV_LOITER_TIME and it.x == 0 and it.y == 0:
+                continue  # loiter where the vehicle is
+            why = (self.navigator.why_not_free(n, e) if prev is None
+                   else self.navigator.reachable(prev, (n, e)))
+            if why:
+                return f"item {it.seq}: {why}"
+            prev = (n, e)
         return None
 
     # ---- control ----
@@ -193,6 +208,7 @@ class MissionExecutor:
         self._seg_start = self.pos
         self._seg_t0 = now_s
         self._hold_until = None
+        self._nav_goal = None
 
     def _fly(self, now_s: float, items: list[Item]) -> list[Any]:
         out: list[Any] = []
@@ -247,7 +263,11 @@ class MissionExecutor:
         return out
 
     def _stream_to(self, now_s: float, goal: tuple[float, float, float]) -> list[Any]:
-        """A point moving from the segment start toward ``goal`` at the mission speed."""
+        """A point moving from the segment start toward ``goal`` at the mission speed
+        (along the planned path when there is a navigator and the move is horizontal)."""
+        start = self._seg_start or self.pos
+        if self.navigator is not None and math.dist(start[:2], goal[:2]) > self.reached_m:
+            return self._stream_planned(now_s, goal)
         if now_s < self._next_target_s:
             return []
         self._next_target_s = now_s + 1.0 / self.target_hz
@@ -263,6 +283,27 @@ class MissionExecutor:
             vel = (0.0, 0.0, 0.0)
         yaw = 0.0
         return [self._target(*point, vel=vel, yaw=yaw)]
+
+    def _stream_planned(self, now_s: float, goal: tuple[float, float, float]) -> list[Any]:
+        nav = self.navigator
+        if self._nav_goal != goal:
+            self._nav_goal = goal
+            nav.v_max = self.speed
+            if not nav.plan(now_s, self.pos, goal):
+                return self._unreachable(nav.reason)
+        if now_s < self._next_target_s:
+            return []
+        self._next_target_s = now_s + 1.0 / self.target_hz
+        sp = nav.setpoint(now_s)
+        if sp is None:  # the map closed the way and no other path exists
+            return self._unreachable(nav.reason)
+        return [self._target(*sp[0], vel=sp[1])]
+
+    def _unreachable(self, why: str) -> list[Any]:
+        seq = self.store.mission[self.index].seq if self.index < len(self.store.mission) else -1
+        self.state, self.reason = "stopped", f"item {seq} unreachable: {why}"
+        return [self._target(*self.pos), self._text(f"Mission: item {seq} unreachable", 4),
+                self._text(why[:50], 4)]
 
 
 def is_mission_start(msg: Any) -> bool:

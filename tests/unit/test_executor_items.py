@@ -126,3 +126,45 @@ def test_uploads_above_the_ceiling_or_underground_are_refused_with_the_reason():
     assert ex.validate(high) is None
     low = [_item(0, 22, z=1.2), _item(1, 16, 1.0, 0.0, -3.0)]
     assert "item 1 at -3 m" in ex.validate(low)
+
+
+def _walled_navigator():
+    import numpy as np
+
+    from companion.mapping.grid import GridSpec, OccupancyGrid
+    from companion.mapping.navigator import Navigator
+
+    nav = Navigator(OccupancyGrid(GridSpec(origin_ne=(-1.0, -1.0), size_m=(8.0, 8.0))))
+    f = np.linspace(0, 1, 80)
+    wall = np.stack([np.full(80, 2.5), -1.0 + 5.0 * f, np.full(80, -1.0)], axis=1)  # n = 2.5
+    nav.update_map(wall, (0.5, 0.5, -1.0))
+    return nav
+
+
+def test_with_a_navigator_waypoints_are_flown_around_walls():
+    nav = _walled_navigator()
+    items = [_item(0, 22, z=1.0), _item(1, 16, 5.0, 0.5, 1.0), _item(2, 21, 5.0, 0.5, 0.0)]
+    store = MissionStore(mission=items)
+    ex = MissionExecutor(store, ORIGIN, speed_m_s=SPEED, navigator=nav)
+    assert ex.validate(items) is None
+    fc = PointFC()
+    ex.start()
+    t = 0.0
+    while t < 60 and ex.state not in ("done", "stopped"):
+        out = ex.step(t, fc.telemetry())
+        fc.take(out, 0.05)
+        t += 0.05
+    assert ex.state == "done", ex.reason
+    blocked = nav.grid.blocked(0.2)
+    for n, e, _ in fc.targets:
+        assert not blocked[nav.grid.cell(n, e)]
+    assert max(e for _, e, _ in fc.targets) > 4.0  # went round the end of the wall
+
+
+def test_with_a_navigator_uploads_into_walls_or_unreachable_are_refused():
+    nav = _walled_navigator()
+    ex = MissionExecutor(MissionStore(), ORIGIN, navigator=nav)
+    inside = [_item(0, 22, z=1.0), _item(1, 16, 2.5, 1.0, 1.0)]
+    assert ex.validate(inside) == "item 1: (2.50, 1.00) is within 0.35 m of an obstacle"
+    outside = [_item(0, 22, z=1.0), _item(1, 16, 2.0, 1.0, 1.0), _item(2, 16, 20.0, 1.0, 1.0)]
+    assert "item 2: goal (20.00, 1.00) is outside the map" in ex.validate(outside)

@@ -1,0 +1,133 @@
+"""Shortcutting, timing limits, and the navigator's replanning on a growing map."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from companion.mapping.grid import GridSpec, OccupancyGrid
+from companion.mapping.navigator import Navigator
+from companion.mapping.planner import shortest_path
+from companion.mapping.trajectory import line_of_sight, shortcut, supercover, time_path
+
+
+def test_supercover_touches_every_crossed_cell():
+    cells = supercover(0, 0, 3, 3)
+    assert cells[0] == (0, 0) and cells[-1] == (3, 3)
+    assert (0, 1) in cells and (1, 0) in cells  # the corners a diagonal grazes
+    cells = supercover(5, 2, 1, 9)
+    assert cells[0] == (5, 2) and cells[-1] == (1, 9)
+    for (r, c), (nr, nc) in itertools.pairwise(cells):
+        assert max(abs(r - nr), abs(c - nc)) <= 1
+
+
+def test_shortcut_keeps_the_path_clear_and_pulls_the_string():
+    free = np.zeros((40, 40), dtype=bool)
+    p = shortest_path(free, (2, 2), (37, 30))
+    assert len(shortcut(p.cells, free)) == 2  # open space: one straight segment
+    walled = free.copy()
+    walled[10:40, 20] = True  # a wall the path must go around
+    p = shortest_path(walled, (35, 5), (35, 35))
+    verts = shortcut(p.cells, walled)
+    assert len(verts) >= 3
+    for a, b in itertools.pairwise(verts):
+        assert line_of_sight(walled, tuple(a), tuple(b))
+    assert line_of_sight(walled, (35, 5), (35, 35)) is False
+
+
+def _sampled(traj, dt=0.01):
+    ts = np.arange(0, traj.duration_s + dt, dt)
+    pos = np.array([traj.sample(t)[0] for t in ts])
+    vel = np.array([traj.sample(t)[1] for t in ts])
+    return ts, pos, vel
+
+
+@pytest.mark.parametrize("pts", [
+    [(0, 0), (5, 0)],
+    [(0, 0), (3, 0), (3, 3), (6, 3)],
+    [(0, 0), (2, 0), (0.2, 0.1)],  # nearly a U-turn
+    [(0, 0), (0.3, 0.0)],  # too short to reach full speed
+])
+def test_timed_path_respects_speed_and_acceleration_limits(pts):
+    v_max, a_max = 0.8, 0.6
+    traj = time_path(np.array(pts, dtype=float), v_max, a_max)
+    ts, pos, vel = _sampled(traj)
+    speed = np.linalg.norm(vel, axis=1)
+    assert speed.max() <= v_max + 1e-9
+    assert np.allclose(pos[0], pts[0]) and np.allclose(pos[-1], pts[-1])
+    assert speed[0] == 0.0 and speed[-1] == 0.0
+    accel = np.abs(np.diff(speed)) / np.diff(ts)
+    assert accel.max() <= a_max * 1.05 + 1e-6
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=1)
+    assert step.max() <= v_max * 0.01 + 1e-6  # continuous: no jumps
+    assert traj.duration_s >= traj.length_m / v_max
+
+
+def test_u_turn_corner_is_taken_at_rest():
+    traj = time_path(np.array([(0, 0), (2, 0), (0, 0)], dtype=float), 1.0, 1.0)
+    assert traj.v[1] == pytest.approx(0.0, abs=1e-9)
+
+
+def _wall_points(n0, e0, n1, e1, k=40):
+    f = np.linspace(0, 1, k)
+    return np.stack([n0 + f * (n1 - n0), e0 + f * (e1 - e0), np.full(k, -1.0)], axis=1)
+
+
+def _follow(nav, t0, seconds, dt=0.05, on_step=None):
+    t, trace = t0, []
+    while t < t0 + seconds:
+        sp = nav.setpoint(t)
+        if sp is None:
+            break
+        trace.append(sp[0])
+        if on_step:
+            on_step(t)
+        if nav.done(t):
+            break
+        t += dt
+    return np.array(trace), t
+
+
+def test_navigator_replans_around_a_wall_that_appears_and_ends_at_the_goal():
+    grid = OccupancyGrid(GridSpec(size_m=(8.0, 8.0)))
+    nav = Navigator(grid, v_max_m_s=1.0, a_max_m_s2=1.0)
+    assert nav.plan(0.0, (1.0, 4.0, -1.0), (7.0, 4.0, -1.5))  # nothing known: straight
+    assert len(nav.leg.traj.points) == 2
+    seen = {"done": False}
+
+    def maybe_see_wall(t):
+        if t >= 1.5 and not seen["done"]:  # a wall across the way, seen on the way
+            nav.update_map(_wall_points(4.0, 1.5, 4.0, 6.5), (3.0, 4.0, -1.0))
+            seen["done"] = True
+
+    trace, t_end = _follow(nav, 0.0, 40.0, on_step=maybe_see_wall)
+    assert nav.switches >= 1 and nav.done(t_end)
+    assert math.dist(trace[-1][:2], (7.0, 4.0)) < 1e-6 and trace[-1][2] == pytest.approx(-1.5)
+    blocked = grid.blocked(0.2)  # the airframe's radius: never inside a wall
+    for n, e, _ in trace:
+        r, c = grid.cell(n, e)
+        assert not blocked[r, c]
+    assert np.linalg.norm(np.diff(trace, axis=0), axis=1).max() < 0.1  # no setpoint jump
+
+
+def test_navigator_keeps_its_trajectory_when_the_map_does_not_matter():
+    grid = OccupancyGrid(GridSpec(size_m=(8.0, 8.0)))
+    nav = Navigator(grid)
+    assert nav.plan(0.0, (1.0, 1.0, -1.0), (6.0, 1.0, -1.0))
+    nav.update_map(_wall_points(2.0, 6.0, 6.0, 6.0), (1.0, 4.0, -1.0))  # far to the side
+    _follow(nav, 0.0, 3.0)
+    assert nav.replans >= 2 and nav.switches == 0
+
+
+def test_unreachable_and_blocked_goals_give_reasons():
+    grid = OccupancyGrid(GridSpec(size_m=(6.0, 6.0)))
+    nav = Navigator(grid)
+    nav.update_map(_wall_points(3.0, 0.0, 3.0, 6.0, 120), (1.0, 3.0, -1.0))
+    assert not nav.plan(0.0, (1.0, 3.0, -1.0), (5.0, 3.0, -1.0))
+    assert "no path" in nav.reason
+    assert "of an obstacle" in nav.reachable((1.0, 3.0), (3.0, 3.0))
+    assert "outside the map" in nav.reachable((1.0, 3.0), (9.0, 3.0))
+    assert nav.reachable((1.0, 1.0), (1.0, 5.0)) is None
