@@ -1,10 +1,11 @@
 """Ground-truth map points: what a VIO front end would triangulate on the walls in view.
 
 For building and testing the mapping module before (and beside) VIO: rays from a camera
-position go out over a horizontal field of view until they meet a wall of the world's
-ground-truth occupancy; each meeting point becomes a landmark on the wall surface at a
-random height, with seeded Gaussian noise. Floor points (landmarks on the ground texture)
-are added between the camera and the wall, as a real front end sees them too.
+position go out over a horizontal field of view until they meet a wall or an object (person,
+car, backpack, table) of the world's ground-truth obstacles; each meeting point becomes a
+landmark on its surface at a random height, with seeded Gaussian noise. Floor points
+(landmarks on the ground texture) are added between the camera and the wall, as a real
+front end sees them too.
 """
 
 from __future__ import annotations
@@ -15,13 +16,24 @@ import numpy as np
 
 from sitl.worlds import World
 
+_OCCUPANCY: dict[tuple[int, float], tuple[World, np.ndarray]] = {}
+
+
+def _occupancy(world: World, resolution_m: float) -> np.ndarray:
+    """The world's ground-truth obstacles, rasterised once per world and resolution."""
+    key = (id(world), resolution_m)
+    hit = _OCCUPANCY.get(key)
+    if hit is None or hit[0] is not world:  # keep the world alive so its id is not reused
+        hit = _OCCUPANCY[key] = (world, world.obstacles(resolution_m))
+    return hit[1]
+
 
 def visible_wall_points(world: World, camera_ne: tuple[float, float], yaw_rad: float,
                         rng: np.random.Generator, n_rays: int = 120, fov_rad: float = 1.6,
                         max_range_m: float = 6.0, noise_m: float = 0.03,
                         floor_fraction: float = 0.2, resolution_m: float = 0.05) -> np.ndarray:
     """(k, 3) NED landmarks seen from ``camera_ne`` looking along ``yaw_rad``."""
-    occ = world.occupancy(resolution_m)
+    occ = _occupancy(world, resolution_m)
     rows, cols = occ.shape
     out = []
     step = resolution_m * 0.5

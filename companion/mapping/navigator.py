@@ -10,7 +10,9 @@ segment (no setpoint jump). Altitude moves linearly with progress along the path
 
 Planning is optimistic: unknown cells are free (the map says where walls are, not where the
 vehicle has been), and a goal that new walls make unreachable stops the segment with a
-reason, which the executor reports.
+reason, which the executor reports. A goal that turns out to lie within the inflation
+radius of an obstacle (a waypoint drawn next to something the map has only now seen) is
+moved to the nearest free cell within ``goal_snap_m``; ``leg.goal`` is where the leg ends.
 """
 
 from __future__ import annotations
@@ -42,7 +44,8 @@ class Navigator:
 
     def __init__(self, grid: OccupancyGrid, v_max_m_s: float = 0.8, a_max_m_s2: float = 0.8,
                  radius_m: float = VEHICLE_RADIUS_M + MARGIN_M, replan_hz: float = 1.0,
-                 method: str = "astar", switch_gain: float = 0.05) -> None:
+                 method: str = "astar", switch_gain: float = 0.05,
+                 goal_snap_m: float = 0.5) -> None:
         self.grid = grid
         self.v_max = v_max_m_s
         self.a_max = a_max_m_s2
@@ -50,6 +53,7 @@ class Navigator:
         self.replan_period_s = 1.0 / replan_hz
         self.method = method
         self.switch_gain = switch_gain
+        self.goal_snap_m = goal_snap_m
         self.leg: _Leg | None = None
         self.reason = ""
         self.replans = 0
@@ -82,15 +86,36 @@ class Navigator:
             return f"({n:.2f}, {e:.2f}) is within {self.radius_m:.2f} m of an obstacle"
         return None
 
+    def snap(self, n: float, e: float) -> tuple[float, float] | None:
+        """The nearest free position to (n, e) within ``goal_snap_m`` (itself if free)."""
+        if self.why_not_free(n, e) is None:
+            return n, e
+        blocked = self.blocked()
+        r0, c0 = self.grid.cell(n, e)
+        k = int(np.ceil(self.goal_snap_m / self.grid.spec.cell_m))
+        best, best_d = None, np.inf
+        for r in range(r0 - k, r0 + k + 1):
+            for c in range(c0 - k, c0 + k + 1):
+                if not self.grid.inside(r, c) or blocked[r, c]:
+                    continue
+                cn, ce = self.grid.center(r, c)
+                d = math.hypot(cn - n, ce - e)
+                if d <= self.goal_snap_m and d < best_d:
+                    best, best_d = (cn, ce), d
+        return best
+
     # ---- planning ----
     def _plan_xy(self, start_ne: tuple[float, float], goal_ne: tuple[float, float]
                  ) -> tuple[np.ndarray | None, str]:
+        """Vertices from ``start_ne`` to ``goal_ne``. A start inside the inflation margin (the
+        vehicle may drift into it) is left by the shortest way out to a free cell first."""
         for what, p in (("start", start_ne), ("goal", goal_ne)):
             why = self.why_not_free(*p)
-            if why:
+            if why and (what == "goal" or "outside" in why or self.snap(*p) is None):
                 return None, f"{what} {why}"
+        exit_ne = self.snap(*start_ne)
         blocked = self.blocked()
-        s = self.grid.cell(*start_ne)
+        s = self.grid.cell(*exit_ne)
         g = self.grid.cell(*goal_ne)
         path = shortest_path(blocked, s, g, self.method)
         if path is None:
@@ -98,7 +123,11 @@ class Navigator:
                          f"({goal_ne[0]:.2f}, {goal_ne[1]:.2f})"
         verts = shortcut(path.cells, blocked)
         pts = np.array([self.grid.center(int(r), int(c)) for r, c in verts])
-        pts[0], pts[-1] = start_ne, goal_ne  # exact ends, not the cell centres
+        pts[-1] = goal_ne  # the exact end, not the cell centre
+        if exit_ne == tuple(start_ne):
+            pts[0] = start_ne
+        else:
+            pts = np.vstack([start_ne, pts])
         return pts, ""
 
     def reachable(self, start_ne: tuple[float, float], goal_ne: tuple[float, float]
@@ -110,6 +139,9 @@ class Navigator:
     def plan(self, now_s: float, pos_ned: tuple[float, float, float],
              goal_ned: tuple[float, float, float]) -> bool:
         """Start a leg from ``pos_ned`` to ``goal_ned``; False (and ``reason``) if impossible."""
+        snapped = self.snap(*goal_ned[:2])
+        if snapped is not None:
+            goal_ned = (snapped[0], snapped[1], goal_ned[2])
         pts, why = self._plan_xy(pos_ned[:2], goal_ned[:2])
         if pts is None:
             self.leg, self.reason = None, why
@@ -136,7 +168,11 @@ class Navigator:
         here, vel = leg.traj.sample(tau)
         remaining = leg.traj.length_m - _arc_at(leg.traj, tau)
         invalid = self._remaining_blocked(leg, now_s)
-        pts, why = self._plan_xy(tuple(here), leg.goal[:2])
+        goal = self.snap(*leg.goal[:2]) or leg.goal[:2]
+        if goal != tuple(leg.goal[:2]):
+            invalid = True  # the end of the leg is no longer a free place
+            leg.goal = (goal[0], goal[1], leg.goal[2])
+        pts, why = self._plan_xy(tuple(here), goal)
         if pts is None:
             if invalid:
                 self.leg, self.reason = None, why

@@ -64,6 +64,10 @@ def is_home_line(items: Sequence[Item], index: int) -> bool:
         return False
     return MAV_CMD_NAV_WAYPOINT not in later[: later.index(MAV_CMD_NAV_TAKEOFF)]
 POS_VEL_YAW_MASK = 0b0000_1001_1100_0000  # use position, velocity, yaw
+YAW_RATE_MAX = math.radians(60.0)  # heading slew toward the direction of travel
+HEADING_MIN_SPEED = 0.1  # below this the heading is held
+TURN_FIRST_RAD = math.radians(30.0)  # a planned leg this far off the heading: turn, then go
+ALIGNED_RAD = math.radians(8.0)
 
 
 class MissionExecutor:
@@ -90,7 +94,12 @@ class MissionExecutor:
         self._sent_cmd_s = -1.0
         self.home = None  # where the mission started (NED): the return point
         self.navigator = navigator  # companion.mapping.navigator.Navigator, or None
+        self.yaw = None  # heading setpoint: along the direction of travel (PX4's default),
+        # so that the forward camera sees where the vehicle goes
         self._nav_goal = None
+        self._aligning = False
+        self._turning = False
+        self._snapped_goal = None  # where the navigator ends the leg (a goal moved off a wall)
         self.alt_max_m = ALT_MAX_M
         self._mav = dialect.load()
         self.reached: list[int] = []
@@ -150,7 +159,9 @@ class MissionExecutor:
         p = list(params) + [0.0] * (7 - len(params))
         return self._mav.MAVLink_command_long_message(1, 1, command, 0, *p)
 
-    def _target(self, n, e, d, vel=(0.0, 0.0, 0.0), yaw=0.0) -> Any:
+    def _target(self, n, e, d, vel=(0.0, 0.0, 0.0), yaw=None) -> Any:
+        if yaw is None:
+            yaw = self.yaw or 0.0
         return self._mav.MAVLink_set_position_target_local_ned_message(
             0, 1, 1, self._mav.MAV_FRAME_LOCAL_NED, POS_VEL_YAW_MASK, n, e, d, *vel, 0, 0, 0,
             yaw, 0)
@@ -167,6 +178,8 @@ class MissionExecutor:
             src = (msg.get_srcSystem(), msg.get_srcComponent())
             if kind == "LOCAL_POSITION_NED" and src == (1, 1):
                 self.pos = (msg.x, msg.y, msg.z)
+            elif kind == "ATTITUDE" and src == (1, 1) and self.yaw is None:
+                self.yaw = msg.yaw
             elif kind == "HEARTBEAT" and src == (1, 1):
                 self.armed = bool(msg.base_mode & 128)
                 self.custom_mode = msg.custom_mode
@@ -209,6 +222,7 @@ class MissionExecutor:
         self._seg_t0 = now_s
         self._hold_until = None
         self._nav_goal = None
+        self._snapped_goal = None
 
     def _fly(self, now_s: float, items: list[Item]) -> list[Any]:
         out: list[Any] = []
@@ -242,6 +256,8 @@ class MissionExecutor:
         else:  # items the executor does not fly (e.g. DO_CHANGE_SPEED) are skipped
             return self._reached(now_s)
         out += self._stream_to(now_s, goal)
+        if self._snapped_goal is not None:
+            goal = self._snapped_goal
         if math.dist(self.pos, goal) < self.reached_m:
             hold = it.params[0] if it.command in (MAV_CMD_NAV_WAYPOINT,
                                                   MAV_CMD_NAV_LOITER_TIME) else 0.0
@@ -281,23 +297,53 @@ class MissionExecutor:
         vel = tuple(self.speed * (b - a) / length for a, b in zip(start, goal, strict=True))
         if s >= length:
             vel = (0.0, 0.0, 0.0)
-        yaw = 0.0
-        return [self._target(*point, vel=vel, yaw=yaw)]
+        return [self._target(*point, vel=vel, yaw=self._heading(vel))]
+
+    def _heading(self, vel) -> float:
+        """Slew the heading setpoint toward the horizontal direction of ``vel``."""
+        yaw = self.yaw or 0.0
+        if math.hypot(vel[0], vel[1]) > HEADING_MIN_SPEED:
+            want = math.atan2(vel[1], vel[0])
+            err = math.remainder(want - yaw, 2 * math.pi)
+            step = YAW_RATE_MAX / self.target_hz
+            yaw = math.remainder(yaw + max(-step, min(step, err)), 2 * math.pi)
+        self.yaw = yaw
+        return yaw
 
     def _stream_planned(self, now_s: float, goal: tuple[float, float, float]) -> list[Any]:
+        """Follow the navigator's trajectory; first turn to face the leg when it starts far
+        off the heading, so that the forward camera has seen the way before the vehicle
+        moves along it (the plan is made again once facing it, on the fresher map)."""
         nav = self.navigator
         if self._nav_goal != goal:
             self._nav_goal = goal
+            self._aligning = True
+        if self._aligning:
             nav.v_max = self.speed
             if not nav.plan(now_s, self.pos, goal):
                 return self._unreachable(nav.reason)
+            pts = nav.leg.traj.points
+            yaw = self.yaw or 0.0
+            want = math.atan2(pts[1][1] - pts[0][1], pts[1][0] - pts[0][0]) \
+                if len(pts) > 1 else yaw
+            err = math.remainder(want - yaw, 2 * math.pi)
+            if abs(err) > (ALIGNED_RAD if self._turning else TURN_FIRST_RAD):
+                self._turning = True
+                if now_s < self._next_target_s:
+                    return []
+                self._next_target_s = now_s + 1.0 / self.target_hz
+                step = YAW_RATE_MAX / self.target_hz
+                self.yaw = math.remainder(yaw + max(-step, min(step, err)), 2 * math.pi)
+                return [self._target(*self._seg_start)]  # hold while turning
+            self._aligning = self._turning = False
+        self._snapped_goal = nav.leg.goal if nav.leg is not None else None
         if now_s < self._next_target_s:
             return []
         self._next_target_s = now_s + 1.0 / self.target_hz
         sp = nav.setpoint(now_s)
         if sp is None:  # the map closed the way and no other path exists
             return self._unreachable(nav.reason)
-        return [self._target(*sp[0], vel=sp[1])]
+        return [self._target(*sp[0], vel=sp[1], yaw=self._heading(sp[1]))]
 
     def _unreachable(self, why: str) -> list[Any]:
         seq = self.store.mission[self.index].seq if self.index < len(self.store.mission) else -1

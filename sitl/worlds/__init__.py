@@ -30,6 +30,11 @@ WALL_THICKNESS_M = 0.1
 MIN_CORRIDOR_M = 1.2
 
 
+#: Half extents (along the object's heading, across it) of what sitl.worlds.build creates.
+OBJECT_FOOTPRINT_HALF_M = {"person": (0.18, 0.18), "car": (2.0, 0.85),
+                           "backpack": (0.15, 0.1), "cell phone": (0.3, 0.3)}
+
+
 @dataclass(frozen=True)
 class Box:
     """An axis-aligned box: centre (NED, m) and half extents (m)."""
@@ -81,6 +86,24 @@ class World:
             i0, i1 = int((cx - hx) / resolution_m), math.ceil((cx + hx) / resolution_m)
             j0, j1 = int((cy - hy) / resolution_m), math.ceil((cy + hy) / resolution_m)
             grid[max(i0, 0):max(i1, 0), max(j0, 0):max(j1, 0)] = True
+        return grid
+
+    def obstacles(self, resolution_m: float = 0.1) -> np.ndarray:
+        """Ground-truth 2-D occupancy of walls *and* objects (their footprints, as built by
+        sitl.worlds.build: a person a 0.18 m disc, seen as its square; a car 4.0 x 1.7 m; a
+        backpack 0.3 x 0.2 m; a phone's table 0.6 x 0.6 m)."""
+        grid = self.occupancy(resolution_m)
+        n_idx, e_idx = np.meshgrid((np.arange(grid.shape[0]) + 0.5) * resolution_m,
+                                   (np.arange(grid.shape[1]) + 0.5) * resolution_m,
+                                   indexing="ij")
+        for obj in self.objects:
+            along, across = OBJECT_FOOTPRINT_HALF_M[obj.cls]
+            yaw = 0.0 if obj.cls == "cell phone" else obj.yaw_rad  # the table is not turned
+            dn, de = n_idx - obj.center[0], e_idx - obj.center[1]
+            u = dn * math.cos(yaw) + de * math.sin(yaw)
+            v = -dn * math.sin(yaw) + de * math.cos(yaw)
+            grid |= (np.abs(u) <= along + resolution_m / 2) & \
+                    (np.abs(v) <= across + resolution_m / 2)
         return grid
 
     def build(self, client: int) -> None:

@@ -118,7 +118,8 @@ def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
     assert "touched down and disarmed" in out and "Stubbed at this stage" in out
     (summary,) = (tmp_path / "results" / "demo").glob("*/summary.json")
     doc = json.loads(summary.read_text())
-    assert doc["ok"] and doc["distance_m"] > 2.0 and doc["path_deviation_max_m"] < 0.3
+    assert doc["ok"] and doc["distance_m"] > 2.0 and doc["planned_deviation_max_m"] < 0.3
+    assert doc["collisions"] == 0 and doc["planner"]["replans"] > 0
     assert (summary.parent / "flight.png").stat().st_size > 10_000
 
 
