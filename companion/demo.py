@@ -25,58 +25,9 @@ from rich.console import Console
 
 from companion.bench.results import print_table
 from companion.link.transports import open_transport
+from companion.missionrun import plot_flight, polyline_distances
 
 MISSION_FILE = Path(__file__).resolve().parent.parent / "missions" / "maze_survey.yaml"
-
-
-def polyline_distances(points: np.ndarray, line: np.ndarray) -> np.ndarray:
-    """Distance of each 2-D point to the polyline through ``line`` (vectorised)."""
-    p = np.asarray(points, dtype=float)[:, None, :]
-    a, b = line[:-1][None], line[1:][None]
-    ab = b - a
-    denom = np.maximum(np.sum(ab * ab, axis=2), 1e-12)
-    t = np.clip(np.sum((p - a) * ab, axis=2) / denom, 0.0, 1.0)
-    d = np.linalg.norm(p - (a + t[..., None] * ab), axis=2)
-    return d.min(axis=1)
-
-
-def _plot(out: Path, world, log, planned: np.ndarray, grid=None, commanded=None) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    t = np.array([s.t_s for s in log])
-    pos = np.array([s.pos for s in log])
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
-    occ = world.occupancy(0.05)
-    ax1.imshow(occ, origin="lower", cmap="Greys", extent=(0, world.size_m[1], 0, world.size_m[0]),
-               alpha=0.35)
-    if grid is not None:  # the map built in flight: occupied red, seen-free light
-        o, (sn, se) = grid.spec.origin_ne, grid.spec.size_m
-        shown = np.where(grid.occupied(), 1.0, np.where(grid.known(), 0.15, np.nan))
-        ax1.imshow(shown, origin="lower", cmap="Reds", vmin=0, vmax=1, alpha=0.6,
-                   extent=(o[1], o[1] + se, o[0], o[0] + sn))
-    ax1.plot(pos[:, 1], pos[:, 0], "b-", lw=1, label="flown (ground truth)")
-    ax1.plot(planned[:, 1], planned[:, 0], "r--", lw=1, label="mission (waypoints)")
-    if commanded is not None and len(commanded) > 1:
-        ax1.plot(commanded[:, 1], commanded[:, 0], "g-", lw=0.8, label="planned (setpoints)")
-    for pad in world.pads:
-        ax1.plot(pad.center[1], pad.center[0], "s", color="orange", ms=6)
-    ax1.set_xlabel("east [m]")
-    ax1.set_ylabel("north [m]")
-    ax1.set_title("top view of the maze")
-    ax1.legend(loc="upper right", fontsize=8)
-    ax2.plot(t, -pos[:, 2], "b-")
-    ax2.set_xlabel("time [s]")
-    ax2.set_ylabel("altitude [m]")
-    ax2.set_title("altitude")
-    ax2.grid(True)
-    fig.tight_layout()
-    path = out / "flight.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.inf,
@@ -136,64 +87,27 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         inbox = scan.feed(b"".join(gcs_codec.pack(m) for m in msgs))
         return scan.feed(b"".join(srv_codec.pack(m) for m in server.step(sim.t_s, inbox)))
 
-    from companion.mapping.grid import GridSpec, OccupancyGrid
     from companion.mapping.navigator import Navigator
-    from sitl.mappoints import visible_wall_points
-    from sitl.rigid_body import quat_to_euler
+    from companion.missionrun import MappedFlight, world_grid
 
-    grid = OccupancyGrid(GridSpec(origin_ne=(-0.5, -0.5),
-                                  size_m=(world.size_m[0] + 1.0, world.size_m[1] + 1.0)))
+    grid = world_grid(world)
     navigator = Navigator(grid, v_max_m_s=mission.speed_m_s)
-    map_rng = np.random.default_rng(seed)
-    next_map_s = 0.0
-
-    def look() -> None:  # what the forward camera's landmarks would add to the map, at 2 Hz
-        s = sim.vehicle.state
-        yaw = float(quat_to_euler(s.q)[2])
-        pts = visible_wall_points(world, (s.pos_m[0], s.pos_m[1]), yaw, map_rng,
-                                  fov_rad=math.radians(62.2))
-        navigator.update_map(pts, tuple(s.pos_m))
-
     executor = MissionExecutor(server.store, mission.origin, mission.speed_m_s,
                                navigator=navigator)
-    nav_codec = Codec(1, 191)
+    flight = MappedFlight(sim, executor, navigator, seed)
     ok = True
+    outcome = None
     try:
         step("estimator healthy (attitude settled, mocap position)", sim.wait_healthy(5))
-        look()
+        flight.look()
         step(f"mission uploaded by the mission protocol ({len(mission_items(mission))} items)",
              upload_exchange(exchange, mission_items(mission)) == 0)
         step(f"landing zones uploaded as rally points ({len(mission.landing_zones)})",
              upload_exchange(exchange, rally_items(mission), 2) == 0)
-        executor.start()
-        seen = len(sim.messages)
-        reached = 0
-        stopped_at = 0.0
-        commanded: list[tuple[float, float]] = []
-        deadline = sim.t_s + 180.0
-        while sim.t_s < deadline:
-            for msg in executor.step(sim.t_s, sim.messages[seen:]):
-                sim.send(msg, nav_codec)
-                if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and executor.state == "fly":
-                    commanded.append((msg.x, msg.y))
-            seen = len(sim.messages)
-            sim.step()
-            if sim.t_s >= next_map_s:
-                next_map_s = sim.t_s + 0.5
-                look()
-            while reached < len(executor.reached):
-                console.print(f"       t={sim.t_s:5.1f} s  mission item {executor.reached[reached]}"
-                              " reached")
-                reached += 1
-            if executor.state == "stopped" and not stopped_at:
-                stopped_at = sim.t_s  # the mission cannot go on: say why and land here
-                console.print(f"       t={sim.t_s:5.1f} s  mission stopped: {executor.reason}")
-                sim.command(sim.mav.MAV_CMD_NAV_LAND)
-            if executor.state in ("done", "stopped") and not sim.fw.debug().armed:
-                break
-        step("mission flown" + (f" (stopped: {executor.reason})" if stopped_at else ""),
-             executor.state == "done")
-        step("touched down and disarmed", not sim.fw.debug().armed)
+        outcome = flight.fly(180.0, lambda t, text: console.print(f"       t={t:5.1f} s  {text}"))
+        step("mission flown" + (f" (stopped: {outcome.reason})" if outcome.stopped_at_s else ""),
+             outcome.state == "done")
+        step("touched down and disarmed", outcome.landed)
     except RuntimeError:
         ok = False
     finally:
@@ -204,7 +118,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     planned = np.array([(w.n, w.e) for w in mission.waypoints])
     flying = np.array([p for p in pos if p[2] < -0.8])  # at mission altitude
     dev = polyline_distances(flying[:, :2], planned) if len(flying) else []
-    track = np.array(commanded)
+    track = outcome.commanded if outcome is not None else np.zeros((0, 2))
     dev_plan = polyline_distances(flying[:, :2], track) if len(flying) and len(track) > 1 \
         else []
     dist = float(np.sum(np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1))) if len(pos) > 1 \
@@ -233,7 +147,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     }
     run_dir.mkdir(parents=True, exist_ok=True)
     if len(sim.log) > 2:
-        summary["plot"] = str(_plot(run_dir, world, sim.log, planned, grid, track))
+        summary["plot"] = str(plot_flight(run_dir / "flight.png", world, sim.log, planned, grid,
+                                          track))
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print_table("Veg demo summary", ["item", "value"], [
         ["result", "OK" if ok else "FAILED"],
