@@ -2,7 +2,7 @@
 flight: the loop shared by ``veg demo`` and ``veg bench maze``.
 
 Map points come from :func:`sitl.mappoints.visible_wall_points` (ground-truth landmarks in
-the forward camera's field of view, 2 Hz) until VIO supplies them; callers say so.
+the forward camera's field of view, 5 Hz) until VIO supplies them; callers say so.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from companion.mapping.navigator import Navigator
 from companion.mission.executor import MissionExecutor
 
 CAMERA_HFOV_RAD = math.radians(62.2)  # Raspberry Pi camera v2
-MAP_PERIOD_S = 0.5
+MAP_PERIOD_S = 0.2  # map points at 5 Hz (VIO keyframe rate)
 
 
 def world_grid(world) -> OccupancyGrid:

@@ -23,6 +23,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "companion.bench.planner_bench",
         "grid Dijkstra/A* vs skimage MCP_Geometric vs pure Python on 100², 1000², 2000²",
     ),
+    "maze": (
+        "companion.bench.maze_bench",
+        "start-to-goal flights in seeded SITL mazes through the planner (paper Table 12)",
+    ),
     "link": (
         "companion.bench.link_bench",
         "link layer msgs/s and latency over codec, in-process, UDP, TCP and pty serial",

@@ -1,18 +1,26 @@
-"""Navigator: plan on the occupancy grid, follow a timed trajectory, replan as the map grows.
+"""Navigator: plan on the occupancy grid, follow the path, replan as the map grows.
 
 The mission executor asks it for a path to each waypoint and for the setpoint to stream
-(position + velocity feed-forward, at the executor's 20 Hz). It replans at ``replan_hz``
-(1 Hz) and at once when new map evidence blocks the rest of the current path; a new plan
-replaces the current trajectory only when the old one is blocked or the new one is at least
-``switch_gain`` shorter, so that a growing map does not make the vehicle stop and go. The
-new trajectory starts at the current setpoint with the current speed along its first
-segment (no setpoint jump). Altitude moves linearly with progress along the path.
+(position + velocity feed-forward, at the executor's 20 Hz) and the heading to hold. The
+path is followed by arc length ``s``: the speed is the lowest of the path's speed profile
+(v_max, corner speeds, a_max; companion.mapping.trajectory), the speed from which the
+vehicle can still stop inside *observed* free space along the path (v = sqrt(2 a d), d the
+distance to the first cell on the path nobody has seen yet, less a margin: "look before
+you move", as PX4's collision prevention refuses to move into directions without data),
+and the last speed plus a_max dt. The heading hint points at the path ``look_ahead_m``
+ahead, so the forward camera turns round a corner before the vehicle goes round it.
 
-Planning is optimistic: unknown cells are free (the map says where walls are, not where the
-vehicle has been), and a goal that new walls make unreachable stops the segment with a
-reason, which the executor reports. A goal that turns out to lie within the inflation
-radius of an obstacle (a waypoint drawn next to something the map has only now seen) is
-moved to the nearest free cell within ``goal_snap_m``; ``leg.goal`` is where the leg ends.
+It replans at ``replan_hz`` (1 Hz) and at once when new map evidence blocks the rest of the
+path; a new plan replaces the current one only when the old one is blocked or the new one
+is at least ``switch_gain`` shorter, and it starts at the current setpoint with the current
+speed (no setpoint jump). Altitude moves linearly with progress along the path.
+
+Planning is optimistic: unknown cells are free for the planner (the governor keeps the
+vehicle out of them until they are seen). A goal that new walls make unreachable ends the
+leg with a reason, which the executor reports. A goal within the inflation radius of an
+obstacle (a waypoint drawn next to something the map has only now seen) is moved to the
+nearest free cell within ``goal_snap_m``; ``leg.goal`` is where the leg ends; a start in the
+margin is left by the shortest way out first.
 """
 
 from __future__ import annotations
@@ -25,10 +33,11 @@ import numpy as np
 
 from companion.mapping.grid import OccupancyGrid
 from companion.mapping.planner import shortest_path
-from companion.mapping.trajectory import Trajectory, line_of_sight, shortcut, time_path
+from companion.mapping.trajectory import Trajectory, shortcut, supercover, time_path
 
 VEHICLE_RADIUS_M = 0.2  # airframe: rotor tip to tip / 2 (veg_quad.yaml, 0.4 m span)
 MARGIN_M = 0.15
+UNSEEN_MARGIN_M = 0.4  # stop this far short of the first unseen cell on the path
 
 
 @dataclass
@@ -36,16 +45,19 @@ class _Leg:
     goal: tuple[float, float, float]
     start_d: float
     traj: Trajectory
-    t0_s: float
+    s: float = 0.0
+    v: float = 0.0
+    t_last: float | None = None
 
 
 class Navigator:
-    """Plans and times paths on ``grid``; hands out setpoints."""
+    """Plans paths on ``grid`` and hands out setpoints along them."""
 
     def __init__(self, grid: OccupancyGrid, v_max_m_s: float = 0.8, a_max_m_s2: float = 0.8,
                  radius_m: float = VEHICLE_RADIUS_M + MARGIN_M, replan_hz: float = 1.0,
                  method: str = "astar", switch_gain: float = 0.05,
-                 goal_snap_m: float = 0.5) -> None:
+                 goal_snap_m: float = 0.5, look_ahead_m: float = 0.8,
+                 require_seen: bool = True) -> None:
         self.grid = grid
         self.v_max = v_max_m_s
         self.a_max = a_max_m_s2
@@ -54,10 +66,14 @@ class Navigator:
         self.method = method
         self.switch_gain = switch_gain
         self.goal_snap_m = goal_snap_m
+        self.look_ahead_m = look_ahead_m
+        self.require_seen = require_seen
         self.leg: _Leg | None = None
         self.reason = ""
         self.replans = 0
         self.switches = 0
+        self.waits = 0  # setpoints slowed by unseen space ahead
+        self.heading_hint: float | None = None
         self._next_replan_s = 0.0
         self._blocked: np.ndarray | None = None
         self._map_version = -1
@@ -107,17 +123,15 @@ class Navigator:
     # ---- planning ----
     def _plan_xy(self, start_ne: tuple[float, float], goal_ne: tuple[float, float]
                  ) -> tuple[np.ndarray | None, str]:
-        """Vertices from ``start_ne`` to ``goal_ne``. A start inside the inflation margin (the
-        vehicle may drift into it) is left by the shortest way out to a free cell first."""
+        """Vertices from ``start_ne`` to ``goal_ne`` (see the module notes on the margin)."""
         for what, p in (("start", start_ne), ("goal", goal_ne)):
             why = self.why_not_free(*p)
             if why and (what == "goal" or "outside" in why or self.snap(*p) is None):
                 return None, f"{what} {why}"
         exit_ne = self.snap(*start_ne)
         blocked = self.blocked()
-        s = self.grid.cell(*exit_ne)
-        g = self.grid.cell(*goal_ne)
-        path = shortest_path(blocked, s, g, self.method)
+        path = shortest_path(blocked, self.grid.cell(*exit_ne), self.grid.cell(*goal_ne),
+                             self.method)
         if path is None:
             return None, f"no path from ({start_ne[0]:.2f}, {start_ne[1]:.2f}) to " \
                          f"({goal_ne[0]:.2f}, {goal_ne[1]:.2f})"
@@ -147,27 +161,49 @@ class Navigator:
             self.leg, self.reason = None, why
             return False
         self.leg = _Leg(tuple(goal_ned), pos_ned[2], time_path(pts, self.v_max, self.a_max),
-                        now_s)
+                        t_last=now_s)
         self.reason = ""
         self._next_replan_s = now_s + self.replan_period_s
+        self.heading_hint = self._hint(self.leg)
         return True
 
-    def _remaining_blocked(self, leg: _Leg, now_s: float) -> bool:
-        blocked = self.blocked()
-        here, _ = leg.traj.sample(now_s - leg.t0_s)
-        i = int(np.searchsorted(leg.traj.t, now_s - leg.t0_s, side="right"))
+    def _remaining_cells(self, leg: _Leg) -> list[tuple[int, int]]:
+        """Grid cells along the rest of the path, in order (supercover of each segment)."""
+        here = leg.traj.position_at(leg.s)
+        i = int(np.searchsorted(leg.traj.s, leg.s, side="right"))
         pts = [here, *leg.traj.points[i:]]
-        cells = [self.grid.cell(*p) for p in pts]
-        return any(not line_of_sight(blocked, a, b) for a, b in itertools.pairwise(cells))
+        cells: list[tuple[int, int]] = []
+        for a, b in itertools.pairwise(pts):
+            ca, cb = self.grid.cell(*a), self.grid.cell(*b)
+            cells += supercover(ca[0], ca[1], cb[0], cb[1])
+        return cells
+
+    def _remaining_blocked(self, leg: _Leg) -> bool:
+        blocked = self.blocked()
+        rows, cols = blocked.shape
+        return any(not (0 <= r < rows and 0 <= c < cols) or blocked[r, c]
+                   for r, c in self._remaining_cells(leg))
+
+    def _seen_distance(self, leg: _Leg, horizon_m: float) -> float:
+        """Distance along the path to the first unseen cell (``horizon_m`` if none before)."""
+        known = self.grid.logodds != 0.0
+        here = leg.traj.position_at(leg.s)
+        step = self.grid.spec.cell_m * 0.5
+        d = step
+        while d < horizon_m and leg.s + d < leg.traj.length_m:
+            r, c = self.grid.cell(*leg.traj.position_at(leg.s + d))
+            if not self.grid.inside(r, c) or not known[r, c]:
+                return max(math.dist(here, leg.traj.position_at(leg.s + d)) - step, 0.0)
+            d += step
+        return horizon_m
 
     def _replan(self, now_s: float) -> None:
         leg = self.leg
         self.replans += 1
         self._next_replan_s = now_s + self.replan_period_s
-        tau = now_s - leg.t0_s
-        here, vel = leg.traj.sample(tau)
-        remaining = leg.traj.length_m - _arc_at(leg.traj, tau)
-        invalid = self._remaining_blocked(leg, now_s)
+        here = leg.traj.position_at(leg.s)
+        remaining = leg.traj.length_m - leg.s
+        invalid = self._remaining_blocked(leg)
         goal = self.snap(*leg.goal[:2]) or leg.goal[:2]
         if goal != tuple(leg.goal[:2]):
             invalid = True  # the end of the leg is no longer a free place
@@ -179,46 +215,62 @@ class Navigator:
             return
         new_len = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
         if not invalid and new_len > (1.0 - self.switch_gain) * remaining:
-            return  # the current trajectory is still good: no stop-and-go
-        u = pts[1] - pts[0] if len(pts) > 1 else np.zeros(2)
-        v0 = max(0.0, float(np.dot(vel, u / max(np.linalg.norm(u), 1e-9))))
-        frac = _arc_at(leg.traj, tau) / max(leg.traj.length_m, 1e-9)
-        d_now = leg.start_d + frac * (leg.goal[2] - leg.start_d)
-        self.leg = _Leg(leg.goal, d_now, time_path(pts, self.v_max, self.a_max, v_start=v0),
-                        now_s)
+            return  # the current path is still good: no stop-and-go
+        d_now = self._altitude(leg)
+        new = time_path(pts, self.v_max, self.a_max)
+        u = new.tangent_at(0.0)
+        v0 = max(0.0, float(np.dot(leg.traj.tangent_at(leg.s) * leg.v, u)))
+        self.leg = _Leg(leg.goal, d_now, new, 0.0, min(v0, new.speed_limit_at(0.0)), now_s)
         self.switches += 1
+
+    def _altitude(self, leg: _Leg) -> float:
+        frac = leg.s / leg.traj.length_m if leg.traj.length_m > 0 else 1.0
+        return leg.start_d + min(frac, 1.0) * (leg.goal[2] - leg.start_d)
+
+    def _hint(self, leg: _Leg) -> float | None:
+        """Heading toward the path ``look_ahead_m`` ahead (None at the end of the path)."""
+        here = leg.traj.position_at(leg.s)
+        ahead = leg.traj.position_at(min(leg.s + self.look_ahead_m, leg.traj.length_m))
+        d = ahead - here
+        if float(np.hypot(*d)) < 0.05:
+            return None
+        return math.atan2(d[1], d[0])
 
     def setpoint(self, now_s: float) -> tuple[tuple[float, float, float],
                                               tuple[float, float, float]] | None:
         """(position, velocity) NED to stream now; None when there is no leg."""
         if self.leg is None:
             return None
-        if now_s >= self._next_replan_s or (self._map_version != self.map_version and \
-                self._remaining_blocked(self.leg, now_s)):
+        if now_s >= self._next_replan_s or (self._map_version != self.map_version
+                                            and self._remaining_blocked(self.leg)):
             self._replan(now_s)
             if self.leg is None:
                 return None
         leg = self.leg
-        tau = now_s - leg.t0_s
-        p, v = leg.traj.sample(tau)
-        frac = _arc_at(leg.traj, tau) / max(leg.traj.length_m, 1e-9)
-        d = leg.start_d + min(frac, 1.0) * (leg.goal[2] - leg.start_d)
+        dt = 0.0 if leg.t_last is None else max(now_s - leg.t_last, 0.0)
+        leg.t_last = now_s
+        v_cap = leg.traj.speed_limit_at(leg.s)
+        if self.require_seen:
+            stop_m = leg.v * leg.v / (2 * self.a_max) + UNSEEN_MARGIN_M + 0.5
+            seen = self._seen_distance(leg, stop_m)
+            if seen < stop_m:
+                v_seen = math.sqrt(2 * self.a_max * max(seen - UNSEEN_MARGIN_M, 0.0))
+                if v_seen < v_cap:
+                    v_cap = v_seen
+                    self.waits += 1
+        leg.v = min(v_cap, leg.v + self.a_max * dt)
+        leg.s = min(leg.s + leg.v * dt, leg.traj.length_m)
+        if leg.s >= leg.traj.length_m:
+            leg.v = 0.0
+        p = leg.traj.position_at(leg.s)
+        v = leg.traj.tangent_at(leg.s) * leg.v
+        self.heading_hint = self._hint(leg)
+        d = self._altitude(leg)
         vd = 0.0
-        if leg.traj.duration_s > 0 and tau < leg.traj.duration_s:
-            vd = (leg.goal[2] - leg.start_d) / leg.traj.duration_s
+        if leg.traj.length_m > 0 and leg.s < leg.traj.length_m:
+            vd = (leg.goal[2] - leg.start_d) * leg.v / leg.traj.length_m
         return (float(p[0]), float(p[1]), d), (float(v[0]), float(v[1]), vd)
 
     def done(self, now_s: float) -> bool:
-        """Has the current leg's trajectory run to its end?"""
-        return self.leg is not None and now_s - self.leg.t0_s >= self.leg.traj.duration_s
-
-
-def _arc_at(traj: Trajectory, tau: float) -> float:
-    """Arc length covered ``tau`` seconds into ``traj``."""
-    if tau <= 0:
-        return 0.0
-    if tau >= traj.duration_s:
-        return traj.length_m
-    p, _ = traj.sample(tau)
-    i = int(np.searchsorted(traj.t, tau, side="right") - 1)
-    return float(traj.s[i] + math.dist(p, traj.points[i]))
+        """Has the current leg's path been followed to its end?"""
+        return self.leg is not None and self.leg.s >= self.leg.traj.length_m

@@ -78,6 +78,7 @@ class Trajectory:
     t: np.ndarray  # time at each vertex [s]
     a_max: float
     profiles: np.ndarray  # (k-1, 4) per segment: peak speed, accel, cruise, decel times
+    v_max: float = math.inf
 
     @property
     def duration_s(self) -> float:
@@ -88,6 +89,34 @@ class Trajectory:
     def length_m(self) -> float:
         """Path length."""
         return float(self.s[-1])
+
+    def position_at(self, s_m: float) -> np.ndarray:
+        """The point ``s_m`` metres along the path (clamped to its ends)."""
+        if len(self.points) == 1 or s_m <= 0.0:
+            return self.points[0].copy()
+        if s_m >= self.s[-1]:
+            return self.points[-1].copy()
+        i = int(np.searchsorted(self.s, s_m, side="right") - 1)
+        f = (s_m - self.s[i]) / max(self.s[i + 1] - self.s[i], 1e-12)
+        return self.points[i] + f * (self.points[i + 1] - self.points[i])
+
+    def tangent_at(self, s_m: float) -> np.ndarray:
+        """Unit direction of travel at ``s_m`` (zero for a single point)."""
+        if len(self.points) == 1:
+            return np.zeros(2)
+        i = int(np.clip(np.searchsorted(self.s, s_m, side="right") - 1, 0, len(self.s) - 2))
+        d = self.points[i + 1] - self.points[i]
+        return d / max(float(np.linalg.norm(d)), 1e-12)
+
+    def speed_limit_at(self, s_m: float) -> float:
+        """The highest speed at ``s_m`` from which the vertices ahead can still be met at
+        their speeds with a_max (v^2 = v_j^2 + 2 a (s_j - s)), within v_max. Speeding up is
+        the follower's limit (v += a dt), not this one's."""
+        if len(self.points) == 1 or s_m >= self.s[-1]:
+            return 0.0
+        i = int(np.clip(np.searchsorted(self.s, s_m, side="right") - 1, 0, len(self.s) - 2))
+        ahead = self.v[i + 1:] ** 2 + 2 * self.a_max * np.maximum(self.s[i + 1:] - s_m, 0.0)
+        return float(min(self.v_max, math.sqrt(float(ahead.min()))))
 
     def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         """(position, velocity) at time ``t_s`` (held at the ends)."""
@@ -153,4 +182,4 @@ def time_path(points: np.ndarray, v_max: float, a_max: float, v_start: float = 0
     for i in range(n - 1):
         profiles[i] = _trapezoid(v[i], v[i + 1], seg[i], v_max, a_max)
         t[i + 1] = t[i] + profiles[i, 1:].sum()
-    return Trajectory(pts, s, v, t, a_max, profiles)
+    return Trajectory(pts, s, v, t, a_max, profiles, v_max)

@@ -64,7 +64,7 @@ def is_home_line(items: Sequence[Item], index: int) -> bool:
         return False
     return MAV_CMD_NAV_WAYPOINT not in later[: later.index(MAV_CMD_NAV_TAKEOFF)]
 POS_VEL_YAW_MASK = 0b0000_1001_1100_0000  # use position, velocity, yaw
-YAW_RATE_MAX = math.radians(60.0)  # heading slew toward the direction of travel
+YAW_RATE_MAX = math.radians(90.0)  # heading slew toward the direction of travel
 HEADING_MIN_SPEED = 0.1  # below this the heading is held
 TURN_FIRST_RAD = math.radians(30.0)  # a planned leg this far off the heading: turn, then go
 ALIGNED_RAD = math.radians(8.0)
@@ -241,8 +241,10 @@ class MissionExecutor:
             if self._hold_until is None:  # the zone's altitude is the one we fly at
                 self._land_alt = self.pos[2]
                 self._hold_until = now_s
-            if math.hypot(self.pos[0] - n, self.pos[1] - e) > OVER_ZONE_M:
-                return self._stream_to(now_s, (n, e, self._land_alt))  # over the zone first
+            over = self._snapped_goal[:2] if self._snapped_goal is not None else (n, e)
+            if math.hypot(self.pos[0] - over[0], self.pos[1] - over[1]) > OVER_ZONE_M:
+                # over the zone first (or the free spot the navigator moved it to)
+                return self._stream_to(now_s, (n, e, self._land_alt))
             out.append(self._cmd(21))  # NAV_LAND: the FC descends and disarms
             out += self._reached(now_s)
             self.state = "done"
@@ -299,11 +301,14 @@ class MissionExecutor:
             vel = (0.0, 0.0, 0.0)
         return [self._target(*point, vel=vel, yaw=self._heading(vel))]
 
-    def _heading(self, vel) -> float:
-        """Slew the heading setpoint toward the horizontal direction of ``vel``."""
+    def _heading(self, vel, hint: float | None = None) -> float:
+        """Slew the heading setpoint toward ``hint`` (the navigator's look-ahead direction)
+        or else the horizontal direction of ``vel``."""
         yaw = self.yaw or 0.0
-        if math.hypot(vel[0], vel[1]) > HEADING_MIN_SPEED:
+        want = hint
+        if want is None and math.hypot(vel[0], vel[1]) > HEADING_MIN_SPEED:
             want = math.atan2(vel[1], vel[0])
+        if want is not None:
             err = math.remainder(want - yaw, 2 * math.pi)
             step = YAW_RATE_MAX / self.target_hz
             yaw = math.remainder(yaw + max(-step, min(step, err)), 2 * math.pi)
@@ -343,7 +348,7 @@ class MissionExecutor:
         sp = nav.setpoint(now_s)
         if sp is None:  # the map closed the way and no other path exists
             return self._unreachable(nav.reason)
-        return [self._target(*sp[0], vel=sp[1], yaw=self._heading(sp[1]))]
+        return [self._target(*sp[0], vel=sp[1], yaw=self._heading(sp[1], nav.heading_hint))]
 
     def _unreachable(self, why: str) -> list[Any]:
         seq = self.store.mission[self.index].seq if self.index < len(self.store.mission) else -1

@@ -102,6 +102,24 @@ def test_bench_planner_quick_compares_costs_and_writes_a_figure(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.sitl
+def test_bench_maze_flies_seeded_mazes_through_the_planner(tmp_path):
+    import os
+
+    env = {**os.environ, "VEG_RESULTS_DIR": str(tmp_path)}
+    r = veg("bench", "maze", "--trials", "2", "--seed", "4", env=env)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "bench" / "maze.json").read_text())["metrics"]
+    assert m["trials"] == 2 and m["stage_ground_truth_in_loop"] == 1
+    assert m["successes"] == 2 and m["collisions_mean"] == 0  # generous: the bench has 20/20
+    assert m["deviation_mean_m_mean"] < 0.3
+    assert len(list((tmp_path / "bench" / "maze").glob("trial_*.png"))) == 2
+    assert "paper Table 12" in r.stdout and "STAGE" in r.stdout
+    bad = veg("bench", "planner", "--trials", "3", env=env)
+    assert bad.returncode == 2 and "--trials applies to `veg bench maze`" in bad.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.sitl
 def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as gcs:
         gcs.bind(("127.0.0.1", 0))

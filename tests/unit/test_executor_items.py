@@ -134,7 +134,8 @@ def _walled_navigator():
     from companion.mapping.grid import GridSpec, OccupancyGrid
     from companion.mapping.navigator import Navigator
 
-    nav = Navigator(OccupancyGrid(GridSpec(origin_ne=(-1.0, -1.0), size_m=(8.0, 8.0))))
+    nav = Navigator(OccupancyGrid(GridSpec(origin_ne=(-1.0, -1.0), size_m=(8.0, 8.0))),
+                    require_seen=False)
     f = np.linspace(0, 1, 80)
     wall = np.stack([np.full(80, 2.5), -1.0 + 5.0 * f, np.full(80, -1.0)], axis=1)  # n = 2.5
     nav.update_map(wall, (0.5, 0.5, -1.0))

@@ -19,9 +19,9 @@ def _mapped_maze(seed=3):
     world = maze(seed, cells=(5, 5))
     spec = GridSpec(origin_ne=(-0.5, -0.5), size_m=(world.size_m[0] + 1, world.size_m[1] + 1))
     grid = OccupancyGrid(spec)
-    truth = world.occupancy(CELL)
+    truth = world.obstacles(CELL)  # walls and objects: what the landmarks lie on
     # walk the true shortest path through the maze, looking around at every cell centre
-    blocked_truth = inflate(truth, 0.3, CELL)
+    blocked_truth = inflate(truth, 0.2, CELL)
     start = tuple(int(v / CELL) for v in world.start[:2])
     goal = tuple(int(v / CELL) for v in world.goal)
     walk = shortest_path(blocked_truth, start, goal)
@@ -56,7 +56,7 @@ def test_mapped_walls_match_the_ground_truth_near_the_flight_path():
 
 def test_plan_through_the_mapped_maze_is_collision_free_in_truth():
     _world, grid, truth, walk = _mapped_maze()
-    blocked = grid.blocked(radius_m=0.35)
+    blocked = grid.blocked(radius_m=0.25)
     off = round(0.5 / CELL)
     start = (walk.cells[0][0] + off, walk.cells[0][1] + off)
     goal = (walk.cells[-1][0] + off, walk.cells[-1][1] + off)

@@ -93,7 +93,7 @@ def _follow(nav, t0, seconds, dt=0.05, on_step=None):
 
 def test_navigator_replans_around_a_wall_that_appears_and_ends_at_the_goal():
     grid = OccupancyGrid(GridSpec(size_m=(8.0, 8.0)))
-    nav = Navigator(grid, v_max_m_s=1.0, a_max_m_s2=1.0)
+    nav = Navigator(grid, v_max_m_s=1.0, a_max_m_s2=1.0, require_seen=False)
     assert nav.plan(0.0, (1.0, 4.0, -1.0), (7.0, 4.0, -1.5))  # nothing known: straight
     assert len(nav.leg.traj.points) == 2
     seen = {"done": False}
@@ -115,7 +115,7 @@ def test_navigator_replans_around_a_wall_that_appears_and_ends_at_the_goal():
 
 def test_navigator_keeps_its_trajectory_when_the_map_does_not_matter():
     grid = OccupancyGrid(GridSpec(size_m=(8.0, 8.0)))
-    nav = Navigator(grid)
+    nav = Navigator(grid, require_seen=False)
     assert nav.plan(0.0, (1.0, 1.0, -1.0), (6.0, 1.0, -1.0))
     nav.update_map(_wall_points(2.0, 6.0, 6.0, 6.0), (1.0, 4.0, -1.0))  # far to the side
     _follow(nav, 0.0, 3.0)
@@ -131,3 +131,18 @@ def test_unreachable_and_blocked_goals_give_reasons():
     assert "of an obstacle" in nav.reachable((1.0, 3.0), (3.0, 3.0))
     assert "outside the map" in nav.reachable((1.0, 3.0), (9.0, 3.0))
     assert nav.reachable((1.0, 1.0), (1.0, 5.0)) is None
+
+
+def test_the_vehicle_waits_at_unseen_space_and_goes_on_once_it_is_seen():
+    grid = OccupancyGrid(GridSpec(size_m=(8.0, 8.0)))
+    nav = Navigator(grid, v_max_m_s=1.0, a_max_m_s2=1.0)
+    # the camera at (1, 4) looking north has seen free space up to n = 3 only
+    nav.update_map(np.array([[3.0, 4.0, 0.0]]), (1.0, 4.0, -1.0))
+    assert nav.plan(0.0, (1.0, 4.0, -1.0), (7.0, 4.0, -1.0))
+    trace, _ = _follow(nav, 0.0, 10.0)
+    assert nav.waits > 0 and not nav.done(10.0)
+    assert trace[:, 0].max() < 3.0 - 0.3  # stopped short of the unseen cells
+    nav.update_map(np.array([[7.5, 4.0, 0.0]]), (2.5, 4.0, -1.0))  # now seen to n = 7.5
+    trace, t_end = _follow(nav, 10.0, 20.0)
+    assert nav.done(t_end) and trace[-1][0] == pytest.approx(7.0)
+    assert nav.heading_hint is None or abs(nav.heading_hint) < 0.1  # looking north

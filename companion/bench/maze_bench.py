@@ -1,0 +1,153 @@
+"""``veg bench maze``: start-to-goal navigation in seeded SITL mazes (paper Table 12).
+
+Per trial (maze seed = seed + trial, 6 x 6 cells of 1.5 m, corridors 1.4 m): the real
+firmware in pybullet; the companion's executor flies take-off, one waypoint at the goal
+cell and a landing there, every move through the navigator (A* on the occupancy grid built
+in flight, string pulling, timed trajectory, 1 Hz replanning) — the planner does not know
+the maze in advance and explores through unknown space optimistically.
+
+STAGE, said in the output and the JSON: position comes from ground truth (mocap) and map
+points from ground-truth landmarks in the camera's field of view, because VIO (issue 6) is
+not built yet. This is therefore not yet the "no ground truth in the loop" run that issue 7
+asks for, and relocalizations cannot be counted; the planner, controller and map are real.
+
+Metrics per trial: success (mission done, landed within 0.5 m of the goal, the most the
+navigator moves a goal off an obstacle it turns out to be next to, and no collision),
+flown path length, the shortest collision-free length in the true maze (A* on the truth
+inflated by the same margin), mean and max deviation from the planned path (setpoints)
+while at altitude, mission time, collisions, replans and path switches. A figure per trial
+under results/bench/maze/. Targets (issue 7): 20/20 success, mean deviation <= 0.15 m.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from companion.bench.results import RESULTS_DIR, print_provenance, print_table, write_result
+
+ALT_M = 1.2
+PAPER = {"path_m": 13.2, "deviation_m": "< 0.35 avg", "success": "5/5 (100 %)",
+         "relocalizations": "1-2 per run"}
+
+
+def _items(world, origin):
+    from companion.mission.convert import Item, ned_to_global
+
+    def item(seq, cmd, n=0.0, e=0.0, z=ALT_M):
+        lat, lon = ned_to_global(origin, n, e)
+        return Item(seq, cmd, (0.0, 0.0, 0.0, 0.0), round(lat * 1e7), round(lon * 1e7), z)
+
+    gn, ge = world.goal
+    return [item(0, 22), item(1, 16, gn, ge), item(2, 21, gn, ge, 0.0)]
+
+
+def _true_shortest_m(world, start_ne, radius_m) -> float:
+    from companion.mapping.grid import inflate
+    from companion.mapping.planner import shortest_path
+
+    cell = 0.1
+    blocked = inflate(world.obstacles(cell), radius_m, cell)
+    s = (int(start_ne[0] / cell), int(start_ne[1] / cell))
+    g = (int(world.goal[0] / cell), int(world.goal[1] / cell))
+    p = shortest_path(blocked, s, g)
+    return math.nan if p is None else p.length_m(cell)
+
+
+def trial(seed: int, out_dir=None) -> dict:
+    """One maze flight; returns its metrics."""
+    from companion.mapping.navigator import Navigator
+    from companion.mission.executor import MissionExecutor
+    from companion.mission.protocol import MissionStore
+    from companion.mission.schema import Origin
+    from companion.missionrun import MappedFlight, plot_flight, polyline_distances, world_grid
+    from sitl.lockstep import Lockstep, LockstepConfig
+
+    sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world="maze"))
+    try:
+        world = sim.vehicle.world
+        grid = world_grid(world)
+        nav = Navigator(grid, v_max_m_s=0.8)
+        origin = Origin()
+        ex = MissionExecutor(MissionStore(mission=_items(world, origin)), origin, 0.8,
+                             navigator=nav)
+        if not sim.wait_healthy(5):
+            return {"seed": seed, "success": 0, "reason": "estimator not healthy"}
+        t0 = sim.t_s
+        out = MappedFlight(sim, ex, nav, seed).fly(timeout_s=240.0)
+        pos = np.array([s.pos for s in sim.log])
+        air = pos[pos[:, 2] < -0.8 * ALT_M]
+        dev = polyline_distances(air[:, :2], out.commanded) if len(air) and \
+            len(out.commanded) > 1 else np.array([math.nan])
+        flown = float(np.sum(np.linalg.norm(np.diff(air[:, :2], axis=0), axis=1))) \
+            if len(air) > 1 else 0.0
+        end = sim.vehicle.state.pos_m
+        offset = math.hypot(end[0] - world.goal[0], end[1] - world.goal[1])
+        collisions = sim.vehicle.collisions
+        ok = out.state == "done" and out.landed and offset < nav.goal_snap_m and collisions == 0
+        m = {"seed": seed, "success": int(ok), "reason": out.reason or "",
+             "path_m": flown, "shortest_m": _true_shortest_m(world, world.start[:2],
+                                                             nav.radius_m),
+             "deviation_mean_m": float(np.mean(dev)), "deviation_max_m": float(np.max(dev)),
+             "time_s": out.t_end_s - t0, "collisions": collisions,
+             "hard_contacts": sim.vehicle.hard_contacts, "landing_offset_m": offset,
+             "replans": nav.replans, "switches": nav.switches}
+        if out_dir is not None:
+            plot_flight(out_dir / f"trial_{seed:03d}.png", world, sim.log,
+                        np.array([world.start[:2], world.goal]), grid, out.commanded,
+                        title=f"maze seed {seed}: {'success' if ok else 'FAILED'}")
+        return m
+    finally:
+        sim.vehicle.close()
+
+
+def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, float]:
+    """Fly the trials, print the table beside the paper's, write JSON and figures."""
+    n = trials or (3 if quick else 20)
+    out_dir = RESULTS_DIR / "bench" / "maze"
+    results = []
+    for k in range(n):
+        r = trial(seed + k, out_dir)
+        results.append(r)
+        print(f"trial {k + 1}/{n} (seed {seed + k}): "
+              f"{'success' if r['success'] else 'FAILED ' + r.get('reason', '')} "
+              f"path {r.get('path_m', math.nan):.1f} m, "
+              f"deviation {r.get('deviation_mean_m', math.nan):.3f} m mean", flush=True)
+    ok = [r for r in results if r["success"]]
+    key = ("path_m", "shortest_m", "deviation_mean_m", "deviation_max_m", "time_s",
+           "collisions", "replans")
+
+    def mean(name, rows=results):
+        vals = [r[name] for r in rows if name in r and np.isfinite(r[name])]
+        return float(np.mean(vals)) if vals else math.nan
+
+    m: dict[str, float] = {"trials": n, "successes": len(ok), "success_rate": len(ok) / n,
+                           "stage_ground_truth_in_loop": 1, "relocalizations": math.nan}
+    for name in key:
+        m[f"{name}_mean"] = mean(name)
+    m["deviation_max_m_worst"] = max((r.get("deviation_max_m", math.nan) for r in results),
+                                     default=math.nan)
+    m["target_success_all"] = int(len(ok) == n)
+    m["target_deviation_mean_le_0_15_m"] = int(m["deviation_mean_m_mean"] <= 0.15)
+    for r in results:
+        for name in (*key, "success", "landing_offset_m"):
+            if name in r:
+                m[f"seed{r['seed']}_{name}"] = r[name]
+    print_table(
+        f"veg bench maze: {n} seeded mazes (STAGE: mocap + ground-truth landmarks, no VIO yet)",
+        ["metric", "Veg (this run)", "paper Table 12"],
+        [["path length (mean)", f"{m['path_m_mean']:.1f} m (shortest "
+                                f"{m['shortest_m_mean']:.1f} m)", f"{PAPER['path_m']} m"],
+         ["deviation from planned (mean of means)", f"{m['deviation_mean_m_mean']:.3f} m",
+          PAPER["deviation_m"]],
+         ["deviation from planned (worst max)", f"{m['deviation_max_m_worst']:.3f} m", "-"],
+         ["success", f"{len(ok)}/{n}", PAPER["success"]],
+         ["mission time (mean)", f"{m['time_s_mean']:.1f} s", "-"],
+         ["collisions (mean)", f"{m['collisions_mean']:.2f}", "-"],
+         ["replans (mean)", f"{m['replans_mean']:.1f}", "1 Hz"],
+         ["relocalizations", "n/a (ground truth)", PAPER["relocalizations"]]])
+    path = write_result("maze", m, seed)
+    print(f"figures: {out_dir}/trial_*.png")
+    print_provenance(seed, path)
+    return m
