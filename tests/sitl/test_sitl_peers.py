@@ -92,7 +92,7 @@ def _mavproxy_session(master: str, state_dir, script) -> str:
     p = subprocess.Popen(
         [str(_mavproxy()), f"--master={master}", f"--state-basedir={state_dir}"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-        env=env)
+        env=env, cwd=state_dir)  # MAVProxy writes mav.tlog.raw into its working directory
     for wait_s, command in script:
         time.sleep(wait_s)
         p.stdin.write(command + "\n")
