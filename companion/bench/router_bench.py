@@ -86,9 +86,12 @@ def _measure(send_to: int, recv_on: MavLink, n_burst: int, n_lat: int) -> dict[s
 
 
 def _with_process(cmd: list[str], send_port: int, recv_port: int, n_burst: int, n_lat: int):
+    import tempfile
+
     rx = MavLink(f"udpin:127.0.0.1:{recv_port}")
+    workdir = tempfile.TemporaryDirectory(prefix="veg-bench-router-")  # MAVProxy's log files
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            env={**os.environ, "MAVLINK20": "1"})
+                            env={**os.environ, "MAVLINK20": "1"}, cwd=workdir.name)
     try:
         time.sleep(2.0)
         return _measure(send_port, rx, n_burst, n_lat)
@@ -96,6 +99,7 @@ def _with_process(cmd: list[str], send_port: int, recv_port: int, n_burst: int, 
         proc.terminate()
         proc.wait(timeout=10)
         rx.close()
+        workdir.cleanup()
 
 
 def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
