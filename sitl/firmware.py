@@ -20,7 +20,7 @@ from companion.errors import VegError
 REPO = Path(__file__).resolve().parent.parent
 FW_DIR = REPO / "fc_firmware"
 LIB_PATH = FW_DIR / "build" / "host" / "libvegfc.so"
-ABI_VERSION = 2
+ABI_VERSION = 3
 TX_CAP = 8192
 
 MODES = (
@@ -158,6 +158,8 @@ def load_library(build: bool = True) -> C.CDLL:
     lib.vfc_lqr_axis.argtypes = [C.c_int, C.c_int, C.c_float, C.c_float, C.c_float]
     lib.vfc_lqr_axis.restype = C.c_float
     lib.vfc_lqr_gains.argtypes = [C.c_int, C.c_int, C.POINTER(C.c_float)]
+    f4 = C.POINTER(C.c_float)
+    lib.vfc_attitude_probe.argtypes = [C.c_void_p, f4, f4, f4, C.c_float, C.c_float, f4]
     _lib = lib
     return lib
 
@@ -239,6 +241,33 @@ class Firmware:
         r = self.lib.vfc_param_set(self._mem, name.encode(), float(value))
         if r != 0:
             raise VegError(f"firmware refused {name}={value} (unknown or out of range)")
+
+
+class AttitudeProbe:
+    """The firmware's attitude controller + mixer + observer on a given attitude (the
+    controller study steps it against a model): the compiled code, not a re-implementation.
+    Parameters (ATT_CTRL, gains) are the firmware's, set with :meth:`set_param`."""
+
+    def __init__(self, params: dict[str, float] | None = None) -> None:
+        self.fw = Firmware()
+        for name, value in (params or {}).items():
+            self.fw.set_param(name, value)
+        self._out = (C.c_float * 11)()
+
+    def set_param(self, name: str, value: float) -> None:
+        """Set a firmware parameter."""
+        self.fw.set_param(name, value)
+
+    def step(self, q, rate, q_sp, thrust_n: float, dt: float) -> dict[str, np.ndarray | bool]:
+        """One attitude-loop period; torques in N m, motor commands 0..1."""
+        arr = C.c_float * 4
+        r3 = (C.c_float * 3)(*[float(x) for x in rate])
+        self.fw.lib.vfc_attitude_probe(self.fw._mem, arr(*map(float, q)), r3,
+                                       arr(*map(float, q_sp)), float(thrust_n), float(dt),
+                                       self._out)
+        o = np.frombuffer(bytes(self._out), dtype=np.float32).astype(float)
+        return {"torque_cmd": o[0:3], "torque_out": o[3:6], "motor_u": o[6:10],
+                "saturated": bool(o[10] > 0.5)}
 
 
 def lqr_gains(preset: int, axis: int) -> np.ndarray:

@@ -19,6 +19,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "companion.bench.sitl_bench",
         "simulator real-time factor without and with the camera (640x480, 320x240)",
     ),
+    "controllers": (
+        "companion.bench.controllers_bench",
+        "PID vs FBL+PD vs LQR roll steps on the model and in full SITL (paper Table 7)",
+    ),
     "planner": (
         "companion.bench.planner_bench",
         "grid Dijkstra/A* vs skimage MCP_Geometric vs pure Python on 100², 1000², 2000²",

@@ -93,6 +93,7 @@ typedef struct {
   uint8_t vision_seen;
   float vision_yaw;
   uint8_t vision_yaw_fresh;
+  fc_time_t vision_att_t_us; /* last vision update that carried roll and pitch */
 } fc_estimator_t;
 
 typedef struct {

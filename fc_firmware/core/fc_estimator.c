@@ -15,7 +15,8 @@
 #define ALIGN_BOOST_STEPS (2 * FC_LOOP_HZ) /* faster Mahony gain for the first 2 s */
 #define BARO_M_PER_PA 0.0843f     /* dh/dp near sea level: 1 / (rho g), rho = 1.21 kg/m^3 */
 #define BARO_BIAS_K 0.002f        /* per step: baro follows vision slowly */
-#define AHRS_FLIGHT_SCALE 0.1f /* accel weight in flight */
+#define AHRS_FLIGHT_SCALE 0.1f /* accel weight in flight without vision attitude */
+#define VISION_ATT_FRESH_US 300000u
 #define HIST_DT_US (1000000u / FC_LOOP_HZ * FC_POS_HIST_STEPS)
 
 float fc_estimator_baro_alt_m(float pa) { return (101325.0f - pa) * BARO_M_PER_PA; }
@@ -68,11 +69,20 @@ static void attitude_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
   }
   if (accel_ok) accel_correction(&e->q, a, an, corr);
   /* A multirotor's accelerometer measures mostly thrust (body z) whatever the tilt, so in
-   * flight gravity is a poor reference: its weight drops, and vision attitude takes over. */
+   * flight gravity is a poor reference: while the vehicle accelerates sideways it reads
+   * "level" and would pull the estimate (and, through the bias integrator, the gyro bias)
+   * off the true tilt. In flight its weight drops, and to zero while vision gives roll and
+   * pitch, which then carry the tilt (measured: a 5 deg STABILIZED step crept to 5.4 deg
+   * in 1.5 s with the accelerometer in, stayed at 5.0 deg without it). */
   float kp = FC_PARAM(st, AHRS_KP);
-  if (e->att_settle < ALIGN_BOOST_STEPS) kp *= 5.0f;
-  if (st->armed && !st->landed) kp *= AHRS_FLIGHT_SCALE;
   float ki = FC_PARAM(st, AHRS_KI);
+  if (e->att_settle < ALIGN_BOOST_STEPS) kp *= 5.0f;
+  if (st->armed && !st->landed) {
+    uint8_t vision_tilt = e->vision_seen &&
+                          FC_ELAPSED(st->now_us, e->vision_att_t_us) < VISION_ATT_FRESH_US;
+    kp = vision_tilt ? 0.0f : kp * AHRS_FLIGHT_SCALE;
+    if (vision_tilt) ki = 0.0f;
+  }
   const float *g = in->gyro_rad_s;
   uint8_t rest = at_rest(st, g, accel_ok);
   float half_angle[3];
@@ -244,6 +254,7 @@ void fc_estimator_vision(fc_state_t *st, fc_time_t stamp_us, const float pos[3],
   if (fc_finitef(yaw) && fc_finitef(att[0]) && fc_finitef(att[1])) {
     float frac = (first || reset) ? 1.0f : fc_clampf(FC_PARAM(st, AHRS_YAW_K) * dt_s, 0.0f, 1.0f);
     vision_attitude(e, att, yaw, frac, first || reset, dt_s);
+    e->vision_att_t_us = st->now_us;
   }
   e->vision_reset_counter = reset_counter;
   e->vision_seen = 1;

@@ -102,6 +102,25 @@ def test_bench_planner_quick_compares_costs_and_writes_a_figure(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.sitl
+def test_bench_controllers_quick_steps_the_firmware_controllers(tmp_path):
+    import os
+
+    env = {**os.environ, "VEG_RESULTS_DIR": str(tmp_path)}
+    r = veg("bench", "controllers", "--quick", env=env)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "bench" / "controllers.json").read_text())["metrics"]
+    for kind in ("model", "sitl"):
+        lqr, pid = m[f"lqr_veg_{kind}_5deg_rise_s"], m[f"pid_paper_{kind}_5deg_rise_s"]
+        assert 0.02 < lqr < 0.2 and lqr < m[f"fbl_pd_veg_{kind}_5deg_rise_s"] < pid
+        assert abs(m[f"lqr_veg_{kind}_5deg_final_deg"] - 5.0) < 0.3
+    assert 0.02 < m["limit_rise_10_90_s"] < m["lqr_veg_sitl_5deg_rise_s"]  # none beats physics
+    md = (tmp_path / "bench" / "controllers.md").read_text()
+    assert "Paper Table 7 beside ours" in md and "Why the numbers differ" in md
+    assert (tmp_path / "bench" / "controllers.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+@pytest.mark.sitl
 def test_bench_maze_flies_seeded_mazes_through_the_planner(tmp_path):
     import os
 

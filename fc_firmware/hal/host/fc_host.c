@@ -115,6 +115,30 @@ void vfc_lqr_gains(int preset, int axis, float k[3]) {
   memcpy(k, HOST_LQR[preset ? 1 : 0][axis < 0 ? 0 : (axis > 2 ? 2 : axis)], 3 * sizeof(float));
 }
 
+void vfc_attitude_probe(vfc_t *h, const float q[4], const float rate[3], const float q_sp[4],
+                        float thrust_n, float dt, float out[11]) {
+  fc_state_t *st = &h->st;
+  st->est.q.w = q[0];
+  st->est.q.x = q[1];
+  st->est.q.y = q[2];
+  st->est.q.z = q[3];
+  memcpy(st->est.rate_rad_s, rate, 3 * sizeof(float));
+  st->q_sp.w = q_sp[0];
+  st->q_sp.x = q_sp[1];
+  st->q_sp.y = q_sp[2];
+  st->q_sp.z = q_sp[3];
+  st->thrust_sp_n = thrust_n;
+  st->yaw_rate_sp = 0.0f;
+  st->yaw_free = 0;
+  fc_attitude_control(st, dt);
+  fc_mix(st);
+  fc_control_observe(st, dt);
+  memcpy(out, st->torque_cmd, 3 * sizeof(float));
+  memcpy(out + 3, st->torque_out, 3 * sizeof(float));
+  memcpy(out + 6, st->motor_u, 4 * sizeof(float));
+  out[10] = (float)st->mixer_saturated;
+}
+
 float vfc_lqr_axis(int preset, int axis, float err, float rate_err, float tau_est) {
   float k[3];
   vfc_lqr_gains(preset, axis, k);

@@ -11,7 +11,7 @@
 
 #include "fc.h"
 
-#define VFC_ABI_VERSION 2
+#define VFC_ABI_VERSION 3
 
 typedef struct {
   fc_state_t st;
@@ -49,5 +49,12 @@ int vfc_param_count(void);
 /* The firmware's LQR law for one axis, for the controller study on the linear model. */
 float vfc_lqr_axis(int preset, int axis, float err, float rate_err, float tau_est);
 void vfc_lqr_gains(int preset, int axis, float k[3]);
+/* One attitude-loop period of the firmware on a given attitude (controller study): sets the
+ * estimate (q, body rates), the setpoint q_sp and the collective, runs the selected
+ * attitude controller, the mixer and the delivered-torque observer, exactly as fc_step
+ * does, and returns torque_cmd[3], torque_out[3], motor_u[4], saturated (11 floats). The
+ * controller's state (PID integrators, LQR observer) persists between calls. */
+void vfc_attitude_probe(vfc_t *h, const float q[4], const float rate[3], const float q_sp[4],
+                        float thrust_n, float dt, float out[11]);
 
 #endif
