@@ -14,8 +14,11 @@ Two presets:
 * ``veg`` (default): Q = diag(1/theta_ref^2, q_omega, 0) and R = 1/tau_ref^2 (Bryson's rule).
   The weights are chosen *saturation-aware*: ``tau_ref`` is searched so that a 5 degree step
   on the linear model asks for at most ``PEAK_TORQUE_FRACTION`` of the torque the mixer can
-  give around hover, and ``q_omega`` so that the step overshoots at most 1 %. A faster design
-  would only saturate the motors on the very step it is judged by.
+  give around hover, and ``q_omega`` is the least damping that keeps the step's overshoot
+  within 1 % (the first value on a x1.6 ladder up from 1e-5 q_theta that does; starting the
+  ladder at 1e-3 q_theta, as before, already met the bound and left the loop more damped
+  and 10 ms slower than the rule asks). A faster design would only saturate the motors on
+  the very step it is judged by.
 * ``paper``: the paper's Q = diag(5, 0.1) (roll/pitch), diag(1, 0.05) (yaw), R = 0.01 on the
   2-state model without lag (its third gain is 0), discretised the same way.
 """
@@ -119,8 +122,9 @@ def design_veg_axis(af: Airframe, axis: str, dt: float = 1 / LOOP_HZ) -> AxisGai
         _, th, u = step_response(ad, bd, k, tau_m, dt)
         return k, q, r, float(np.max(np.abs(u))), float(th.max() / STEP_RAD - 1)
 
-    # Bisect tau_ref (log scale) for the peak-torque target, raising damping until overshoot fits.
-    q_omega = 1e-3 * q_theta
+    # Bisect tau_ref (log scale) for the peak-torque target; raise damping from almost none
+    # until the overshoot fits (the least-damped, fastest design within the bound).
+    q_omega = 1e-5 * q_theta
     for _ in range(40):
         lo, hi = 1e-4 * tau_avail, 10 * tau_avail
         for _ in range(60):

@@ -23,9 +23,9 @@
 /* LQR rows K = [angle, rate, delivered torque], tau_cmd = -K x (N m).
  * veg preset: saturation-aware, 5 deg step peak <= 80% of the
  * available torque, overshoot <= 1% (linear model with motor lag). */
-#define FC_LQR_VEG_ROLL {6.69615f, 0.428803f, 1.13789f}  /* Q=diag(131.312, 0.131312, 0) R=1.49766 */
-#define FC_LQR_VEG_PITCH {6.69615f, 0.428803f, 1.13789f}  /* Q=diag(131.312, 0.131312, 0) R=1.49766 */
-#define FC_LQR_VEG_YAW {1.61007f, 0.225917f, 0.426233f}  /* Q=diag(131.312, 0.537855, 0) R=40.4274 */
+#define FC_LQR_VEG_ROLL {6.69615f, 0.408652f, 1.09407f}  /* Q=diag(131.312, 0.0902371, 0) R=1.54476 */
+#define FC_LQR_VEG_PITCH {6.69615f, 0.408652f, 1.09407f}  /* Q=diag(131.312, 0.0902371, 0) R=1.54476 */
+#define FC_LQR_VEG_YAW {1.61007f, 0.228517f, 0.430644f}  /* Q=diag(131.312, 0.591378, 0) R=40.3269 */
 #define FC_LQR_PAPER_ROLL {3.24182f, 0.491602f, 0.0f}  /* Q=diag(5, 0.1, 0) R=0.01 */
 #define FC_LQR_PAPER_PITCH {3.24182f, 0.491602f, 0.0f}  /* Q=diag(5, 0.1, 0) R=0.01 */
 #define FC_LQR_PAPER_YAW {3.38818f, 0.796007f, 0.0f}  /* Q=diag(1, 0.05, 0) R=0.01 */
