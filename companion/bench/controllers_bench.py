@@ -403,7 +403,7 @@ def _recovery(t: np.ndarray, y: np.ndarray, band_deg: float) -> float:
 
 
 def _fmt_ms(v: float) -> str:
-    return "never (in 1.5 s)" if not math.isfinite(v) else f"{v * 1e3:.0f} ms"
+    return "never (in 1.5 s)" if not math.isfinite(v) else f"{v * 1e3:.1f} ms"
 
 
 def _markdown(m: dict, rows_sitl: list, limit: dict) -> str:
@@ -428,6 +428,14 @@ def _markdown(m: dict, rows_sitl: list, limit: dict) -> str:
                          f"/ {_fmt_ms(mo[2])} | {_fmt_ms(si[0])} / {si[1]:.1f} % / "
                          f"{_fmt_ms(si[2])} |")
     lim = limit["rise_10_90_s"]
+    tv = "lqr_veg_sitl_5deg"
+    verdict = [("rise <= 80 ms", m[f"{tv}_rise_s"] <= 0.080, _fmt_ms(m[f"{tv}_rise_s"])),
+               ("overshoot <= 2 %", m[f"{tv}_overshoot_pct"] <= 2.0,
+                f"{m[f'{tv}_overshoot_pct']:.2f} %"),
+               ("settling (2 %) <= 0.2 s", m[f"{tv}_settle_2pct_s"] <= 0.2,
+                _fmt_ms(m[f"{tv}_settle_2pct_s"]))]
+    lines += ["", "Targets (issue 10, our LQR in full SITL with the 20 ms lag): " + "; ".join(
+        f"{name}: {val}, {'met' if ok else 'MISSED'}" for name, ok, val in verdict) + "."]
     lines += ["", f"Physical limit: a rest-to-rest 5 deg roll with tau_max = "
               f"{limit['tau_max_nm']:.3f} N m (hover collective kept) through the "
               f"{limit['motor_tau_s'] * 1e3:.0f} ms motor lag takes "
