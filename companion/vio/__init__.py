@@ -1,0 +1,1 @@
+"""Monocular-inertial VIO: camera sources, calibration, front end (tracking), back end."""

@@ -1,0 +1,178 @@
+"""VIO front end: corner detection spread over the image, KLT tracking, outlier rejection,
+keyframe selection.
+
+Per frame (OpenCV throughout):
+
+1. Track the previous frame's points with pyramidal Lucas-Kanade (``calcOpticalFlowPyrLK``)
+   forward and backward; a track whose backward result lands more than ``fb_max_px`` from
+   where it started is dropped (forward-backward check, Kalal et al., 2010).
+2. Reject the tracks that disagree with the epipolar geometry: ``findEssentialMat`` with
+   RANSAC on undistorted normalised coordinates (Nister's 5-point solver), threshold
+   ``ransac_px`` pixels. Pure rotation or a static camera fit every essential matrix, so
+   when the median flow is below a pixel the check is skipped (nothing to reject with).
+3. Top up to ``max_features`` with Shi-Tomasi corners (``goodFeaturesToTrack``), detected
+   per cell of a grid so that they spread over the image (ORB-SLAM's bucketing idea) and
+   kept ``min_distance_px`` from existing tracks.
+4. A frame is a keyframe when it is the first, when the median parallax since the last
+   keyframe exceeds ``kf_parallax_px``, when fewer than ``kf_tracked_ratio`` of the
+   keyframe's tracks survive, or after ``kf_max_interval_s``.
+
+Track ids are stable across frames; a lost track's id is never reused.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from companion.vio.calibration import CameraCalibration
+from companion.vio.sources import Frame
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Front-end settings (defaults for 640 x 480 at 10 Hz)."""
+
+    max_features: int = 200
+    grid: tuple[int, int] = (4, 3)  # columns, rows of detection cells
+    min_distance_px: int = 15
+    quality: float = 0.01  # Shi-Tomasi quality level
+    klt_window: int = 21
+    klt_levels: int = 3
+    fb_max_px: float = 1.0
+    ransac_px: float = 1.0
+    min_flow_px: float = 1.0  # below this the epipolar check cannot tell outliers
+    kf_parallax_px: float = 20.0
+    kf_tracked_ratio: float = 0.6
+    kf_max_interval_s: float = 1.0
+
+
+@dataclass
+class TrackedFrame:
+    """What the front end made of one frame."""
+
+    seq: int
+    t_s: float
+    ids: np.ndarray  # (N,) track ids
+    px: np.ndarray  # (N, 2) pixel positions
+    norm: np.ndarray  # (N, 2) undistorted normalised coordinates
+    ages: np.ndarray  # (N,) frames each track has lived
+    keyframe: bool
+    n_tracked: int  # tracks carried over from the previous frame
+    n_new: int
+    n_lost_klt: int
+    n_rejected_fb: int
+    n_rejected_epipolar: int
+    parallax_px: float  # median displacement since the last keyframe
+    latency_s: float  # processing time of this frame
+    stats: dict = field(default_factory=dict)
+
+
+class FeatureTracker:
+    """Tracks corners from frame to frame (see the module notes)."""
+
+    def __init__(self, calib: CameraCalibration, config: TrackerConfig | None = None) -> None:
+        self.calib = calib
+        self.cfg = config or TrackerConfig()
+        self._prev_img: np.ndarray | None = None
+        self._ids = np.zeros(0, dtype=np.int64)
+        self._px = np.zeros((0, 2), dtype=np.float32)
+        self._ages = np.zeros(0, dtype=np.int64)
+        self._next_id = 0
+        self._kf_px: dict[int, np.ndarray] = {}
+        self._kf_t = -np.inf
+        self._kf_count = 0
+
+    def _detect(self, img: np.ndarray, existing: np.ndarray, want: int) -> np.ndarray:
+        import cv2
+
+        h, w = img.shape
+        mask = np.full((h, w), 255, dtype=np.uint8)
+        for x, y in existing:
+            cv2.circle(mask, (int(x), int(y)), self.cfg.min_distance_px, 0, -1)
+        cols, rows = self.cfg.grid
+        per_cell = max(1, int(np.ceil(want / (cols * rows))))
+        found = []
+        for gy in range(rows):
+            for gx in range(cols):
+                x0, x1 = gx * w // cols, (gx + 1) * w // cols
+                y0, y1 = gy * h // rows, (gy + 1) * h // rows
+                cell_mask = np.zeros_like(mask)
+                cell_mask[y0:y1, x0:x1] = mask[y0:y1, x0:x1]
+                pts = cv2.goodFeaturesToTrack(img, per_cell, self.cfg.quality,
+                                              self.cfg.min_distance_px, mask=cell_mask)
+                if pts is not None:
+                    found.append(pts.reshape(-1, 2))
+        if not found:
+            return np.zeros((0, 2), dtype=np.float32)
+        pts = np.concatenate(found).astype(np.float32)
+        return pts[:want]
+
+    def process(self, frame: Frame) -> TrackedFrame:
+        """Track into ``frame``; returns the tracks it holds."""
+        import cv2
+
+        t0 = time.perf_counter()
+        img = frame.image
+        cfg = self.cfg
+        n_lost = n_fb = n_epi = 0
+        if self._prev_img is not None and len(self._px):
+            p0 = self._px.reshape(-1, 1, 2)
+            lk = {"winSize": (cfg.klt_window, cfg.klt_window), "maxLevel": cfg.klt_levels,
+                  "criteria": (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)}
+            p1, st1, _ = cv2.calcOpticalFlowPyrLK(self._prev_img, img, p0, None, **lk)
+            p0b, st2, _ = cv2.calcOpticalFlowPyrLK(img, self._prev_img, p1, None, **lk)
+            p1, p0b = p1.reshape(-1, 2), p0b.reshape(-1, 2)
+            h, w = img.shape
+            inside = (p1[:, 0] >= 0) & (p1[:, 0] < w) & (p1[:, 1] >= 0) & (p1[:, 1] < h)
+            ok = (st1.ravel() == 1) & inside
+            n_lost = int((~ok).sum())
+            fb = np.linalg.norm(p0b - self._px, axis=1)
+            good = ok & (st2.ravel() == 1) & (fb <= cfg.fb_max_px)
+            n_fb = int((ok & ~good).sum())
+            prev_px = self._px[good]
+            self._ids, self._px, self._ages = self._ids[good], p1[good], self._ages[good] + 1
+            flow = np.median(np.linalg.norm(self._px - prev_px, axis=1)) if len(prev_px) else 0.0
+            if len(self._px) >= 8 and flow >= cfg.min_flow_px:
+                n0, n1 = self.calib.normalize(prev_px), self.calib.normalize(self._px)
+                f = 0.5 * (self.calib.fx + self.calib.fy)
+                _, inl = cv2.findEssentialMat(n0, n1, np.eye(3), method=cv2.RANSAC,
+                                              prob=0.999, threshold=cfg.ransac_px / f)
+                if inl is not None:
+                    keep = inl.ravel().astype(bool)
+                    n_epi = int((~keep).sum())
+                    self._ids, self._px, self._ages = self._ids[keep], self._px[keep], \
+                        self._ages[keep]
+        n_tracked = len(self._ids)
+        want = cfg.max_features - n_tracked
+        new = self._detect(img, self._px, want) if want > 0 else np.zeros((0, 2), np.float32)
+        if len(new):
+            self._ids = np.concatenate([self._ids, np.arange(self._next_id,
+                                                             self._next_id + len(new))])
+            self._next_id += len(new)
+            self._px = np.concatenate([self._px, new]).astype(np.float32)
+            self._ages = np.concatenate([self._ages, np.zeros(len(new), dtype=np.int64)])
+        self._prev_img = img
+        # keyframe decision against the last keyframe's tracks
+        common = [i for i, tid in enumerate(self._ids) if int(tid) in self._kf_px]
+        if common:
+            disp = [np.linalg.norm(self._px[i] - self._kf_px[int(self._ids[i])])
+                    for i in common]
+            parallax = float(np.median(disp))
+        else:
+            parallax = 0.0
+        tracked_ratio = len(common) / max(self._kf_count, 1)
+        keyframe = (not self._kf_px or parallax > cfg.kf_parallax_px
+                    or tracked_ratio < cfg.kf_tracked_ratio
+                    or frame.t_s - self._kf_t > cfg.kf_max_interval_s)
+        if keyframe:
+            self._kf_px = {int(t): p.copy() for t, p in zip(self._ids, self._px, strict=True)}
+            self._kf_t = frame.t_s
+            self._kf_count = len(self._ids)
+        return TrackedFrame(frame.seq, frame.t_s, self._ids.copy(), self._px.copy(),
+                            self.calib.normalize(self._px), self._ages.copy(), keyframe,
+                            n_tracked, len(new), n_lost, n_fb, n_epi, parallax,
+                            time.perf_counter() - t0,
+                            {"tracked_ratio_since_keyframe": tracked_ratio})
