@@ -151,7 +151,7 @@ class SitlSource:
 
     def read(self, timeout_s: float = 10.0) -> Frame | None:
         """The oldest rendered frame, waiting up to ``timeout_s``; None if nothing is due."""
-        if self.pool.in_flight() == 0:
+        if self.pool.in_flight == 0:
             return None
         got = self.pool.frame(timeout_s)
         if got is None:

@@ -1,0 +1,303 @@
+"""VIO back end: a fixed-lag smoother over keyframes with preintegrated IMU factors and
+visual landmark factors (GTSAM).
+
+Variables per keyframe k: X(k) the body pose (world <- FRD body), V(k) the velocity, B(k)
+the IMU biases. World = NED at the start: z along gravity, x along the body's first
+heading. Factors:
+
+* IMU: ``ImuFactor`` on the IMU samples between keyframes, preintegrated on the manifold
+  (Forster, Carlone, Dellaert & Scaramuzza, TRO 2017), gravity +z (``MakeSharedD``); bias
+  random walk as ``BetweenFactorConstantBias`` scaled by sqrt(dt).
+* Vision: a landmark L(j) per track once triangulated (``triangulatePoint3`` from the
+  estimated camera poses, accepted when in front of every camera and within 2 px), then a
+  ``GenericProjectionFactorCal3_S2`` per observation through the camera-IMU extrinsics,
+  with a Huber loss against the outliers the front end missed.
+* Initialisation: the vehicle starts at rest (on the ground): the mean accelerometer gives
+  roll and pitch (gravity direction), the mean gyro the gyro bias; position 0, velocity 0,
+  yaw 0 as priors. Metric scale comes from the IMU: the landmarks are triangulated from
+  poses the IMU factors hold in metres. (An in-flight initialisation from a moving start,
+  VINS-Mono's visual-inertial alignment, is not built.)
+
+The smoother is ``IncrementalFixedLagSmoother`` (iSAM2 with marginalisation of what is
+older than ``lag_s``). Between keyframes the state is predicted from the preintegrated IMU,
+so a pose comes out at the camera rate. A failed update (indeterminate system) resets the
+estimator from the last good state and counts a reset (``reset_counter``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import B, L, V, X
+
+from companion.vio.calibration import CameraCalibration
+from companion.vio.frontend import TrackedFrame
+
+G_M_S2 = 9.81
+
+
+@dataclass(frozen=True)
+class VioConfig:
+    """Noise models and window (defaults: MPU-9250 densities, inflated for the 100 Hz
+    averaged HIGHRES_IMU stream and model errors)."""
+
+    gyro_noise_density: float = 1e-3  # rad/s/sqrt(Hz)
+    accel_noise_density: float = 1e-2  # m/s^2/sqrt(Hz)
+    gyro_bias_walk: float = 1e-4  # rad/s^2/sqrt(Hz)
+    accel_bias_walk: float = 1e-3  # m/s^3/sqrt(Hz)
+    pixel_sigma: float = 1.0
+    lag_s: float = 3.0
+    extra_iterations: int = 1
+    min_obs_triangulate: int = 3
+    max_reproj_px: float = 2.0
+    min_depth_m: float = 0.2
+    max_depth_m: float = 30.0
+    min_ray_angle_deg: float = 1.5  # triangulation baseline: rays this far apart at least
+    landmark_prior_m: float = 5.0  # weak prior at the triangulated point: keeps a landmark
+    # whose poses left the window well-posed (no indeterminate system), barely biases it
+
+
+@dataclass
+class VioState:
+    """One estimate."""
+
+    t_s: float
+    pos: np.ndarray  # world NED [m]
+    q: np.ndarray  # w x y z, world <- body
+    vel: np.ndarray
+    keyframe: bool
+    landmarks: int
+    reset_counter: int
+
+
+@dataclass
+class _Track:
+    obs: list[tuple[int, np.ndarray]] = field(default_factory=list)  # (keyframe, pixel)
+    key: int | None = None  # landmark symbol once triangulated
+
+
+class VioBackend:
+    """Feed IMU samples and tracked frames in time order; read states out."""
+
+    def __init__(self, calib: CameraCalibration, config: VioConfig | None = None) -> None:
+        self.calib = calib
+        self.cfg = config or VioConfig()
+        c = self.cfg
+        p = gtsam.PreintegrationParams.MakeSharedD(G_M_S2)
+        p.setGyroscopeCovariance(c.gyro_noise_density ** 2 * np.eye(3))
+        p.setAccelerometerCovariance(c.accel_noise_density ** 2 * np.eye(3))
+        p.setIntegrationCovariance(1e-8 * np.eye(3))
+        self.pre_params = p
+        self.K = gtsam.Cal3_S2(calib.fx, calib.fy, 0.0, calib.cx, calib.cy)
+        self.body_P_cam = gtsam.Pose3(gtsam.Rot3(calib.r_body_cam), calib.t_body_cam)
+        self.pix_noise = gtsam.noiseModel.Robust.Create(
+            gtsam.noiseModel.mEstimator.Huber.Create(1.345),
+            gtsam.noiseModel.Isotropic.Sigma(2, c.pixel_sigma))
+        self.reset_counter = 0
+        self._rest_acc: list[np.ndarray] = []
+        self._rest_gyro: list[np.ndarray] = []
+        self._started = False
+        self._k = -1
+        self._t_last_imu: float | None = None
+        self._last_sample: tuple[np.ndarray, np.ndarray] | None = None
+        self._tracks: dict[int, _Track] = {}
+        self._next_landmark = 0
+        self.states: list[VioState] = []
+
+    # ---- setup ----
+    def _start(self, t_s: float) -> None:
+        acc = np.mean(self._rest_acc, axis=0)
+        gyro = np.mean(self._rest_gyro, axis=0)
+        # at rest the specific force is -g in body axes: roll/pitch from its direction
+        roll = math.atan2(-acc[1], -acc[2])
+        pitch = math.atan2(acc[0], math.hypot(acc[1], acc[2]))
+        r0 = gtsam.Rot3.RzRyRx(roll, pitch, 0.0)
+        self._bias = gtsam.imuBias.ConstantBias(np.zeros(3), gyro)
+        self._state = gtsam.NavState(gtsam.Pose3(r0, np.zeros(3)), np.zeros(3))
+        self._new_smoother()
+        self._k = 0
+        g = gtsam.NonlinearFactorGraph()
+        g.add(gtsam.PriorFactorPose3(X(0), self._state.pose(), gtsam.noiseModel.Diagonal.Sigmas(
+            np.array([0.01, 0.01, 1e-3, 1e-3, 1e-3, 1e-3]))))  # yaw/position: the gauge
+        g.add(gtsam.PriorFactorVector(V(0), np.zeros(3), gtsam.noiseModel.Isotropic.Sigma(3, 0.01)))
+        g.add(gtsam.PriorFactorConstantBias(B(0), self._bias, gtsam.noiseModel.Diagonal.Sigmas(
+            np.array([0.1, 0.1, 0.1, 5e-3, 5e-3, 5e-3]))))
+        v = gtsam.Values()
+        v.insert(X(0), self._state.pose())
+        v.insert(V(0), self._state.velocity())
+        v.insert(B(0), self._bias)
+        self._update(g, v, {X(0): t_s, V(0): t_s, B(0): t_s})
+        self._pim = gtsam.PreintegratedImuMeasurements(self.pre_params, self._bias)
+        self._t_kf = t_s
+        self._t_last_imu = max(self._t_last_imu or t_s, t_s)
+        self._started = True
+
+    def _new_smoother(self) -> None:
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(0.01)
+        self.smoother = gtsam.IncrementalFixedLagSmoother(self.cfg.lag_s, params)
+        self.estimate = gtsam.Values()
+
+    def _update(self, graph, values, stamps: dict[int, float]) -> None:
+        ts = gtsam.FixedLagSmootherKeyTimestampMap()
+        for key, t in stamps.items():
+            ts.insert((key, t))
+        self.smoother.update(graph, values, ts)
+        for _ in range(self.cfg.extra_iterations):  # iSAM2 takes one Gauss-Newton step per
+            self.smoother.update()                   # update; new landmarks need a few
+        self.estimate = self.smoother.calculateEstimate()
+
+    # ---- inputs ----
+    def add_imu(self, t_s: float, gyro: np.ndarray, accel: np.ndarray) -> None:
+        """One IMU sample (FRD, specific force), held until the next sample (zero-order
+        hold): each is integrated over the time from its stamp to the next one's, and up to
+        a frame's time exactly, so every keyframe pose is the state at its image's time."""
+        gyro, accel = np.asarray(gyro, float), np.asarray(accel, float)
+        if not self._started:
+            self._rest_acc.append(accel)
+            self._rest_gyro.append(gyro)
+        else:
+            self._integrate_to(t_s)
+        self._last_sample = (gyro, accel)
+        self._t_last_imu = t_s
+
+    def _integrate_to(self, t_s: float) -> None:
+        if self._t_last_imu is None or self._last_sample is None:
+            return
+        dt = t_s - self._t_last_imu
+        if dt > 1e-9:
+            gyro, accel = self._last_sample
+            self._pim.integrateMeasurement(accel, gyro, dt)
+            self._t_last_imu = t_s
+
+    def add_frame(self, tf: TrackedFrame) -> VioState | None:
+        """A tracked frame; returns the estimate at its time (None before the start)."""
+        if not self._started:
+            if len(self._rest_acc) >= 50:  # 0.5 s at rest
+                self._start(tf.t_s)
+                return self._emit(tf.t_s, True)
+            return None
+        self._integrate_to(tf.t_s)
+        if not tf.keyframe:
+            pred = self._pim.predict(self._state, self._bias)
+            return self._emit(tf.t_s, False, pred)
+        try:
+            self._add_keyframe(tf)
+        except RuntimeError:  # gtsam's IndeterminantLinearSystemException and relatives
+            self._reset(tf.t_s)
+        return self._emit(tf.t_s, True)
+
+    # ---- keyframes ----
+    def _add_keyframe(self, tf: TrackedFrame) -> None:
+        c = self.cfg
+        k = self._k + 1
+        g = gtsam.NonlinearFactorGraph()
+        vals = gtsam.Values()
+        dt = max(tf.t_s - self._t_kf, 1e-3)
+        g.add(gtsam.ImuFactor(X(k - 1), V(k - 1), X(k), V(k), B(k - 1), self._pim))
+        sig = np.concatenate([np.full(3, c.accel_bias_walk), np.full(3, c.gyro_bias_walk)])
+        g.add(gtsam.BetweenFactorConstantBias(B(k - 1), B(k), gtsam.imuBias.ConstantBias(),
+                                              gtsam.noiseModel.Diagonal.Sigmas(
+                                                  sig * math.sqrt(dt))))
+        pred = self._pim.predict(self._state, self._bias)
+        vals.insert(X(k), pred.pose())
+        vals.insert(V(k), pred.velocity())
+        vals.insert(B(k), self._bias)
+        stamps = {X(k): tf.t_s, V(k): tf.t_s, B(k): tf.t_s}
+        poses = {k: pred.pose()}
+        for key in range(max(0, k - 60), k):
+            if self.estimate.exists(X(key)):
+                poses[key] = self.estimate.atPose3(X(key))
+        seen = set()
+        for tid, px in zip(tf.ids.tolist(), tf.px, strict=True):
+            seen.add(tid)
+            tr = self._tracks.setdefault(tid, _Track())
+            tr.obs.append((k, np.asarray(px, float)))
+            if tr.key is not None and not self.estimate.exists(tr.key):
+                tr.key = None  # marginalised: start the landmark again from the window
+                tr.obs = [o for o in tr.obs if o[0] in poses]
+            if tr.key is not None:
+                g.add(gtsam.GenericProjectionFactorCal3_S2(
+                    gtsam.Point2(*px), self.pix_noise, X(k), tr.key, self.K, self.body_P_cam))
+                stamps[tr.key] = tf.t_s
+                continue
+            usable = [o for o in tr.obs if o[0] in poses]
+            if len(usable) < c.min_obs_triangulate:
+                continue
+            pt = self._triangulate(usable, poses)
+            if pt is None:
+                continue
+            tr.key = L(self._next_landmark)
+            self._next_landmark += 1
+            vals.insert(tr.key, pt)
+            g.add(gtsam.PriorFactorPoint3(tr.key, pt, gtsam.noiseModel.Isotropic.Sigma(
+                3, c.landmark_prior_m)))
+            stamps[tr.key] = tf.t_s
+            for kk, pp in usable:
+                g.add(gtsam.GenericProjectionFactorCal3_S2(
+                    gtsam.Point2(*pp), self.pix_noise, X(kk), tr.key, self.K, self.body_P_cam))
+        for tid in [t for t in self._tracks if t not in seen]:
+            del self._tracks[tid]  # lost tracks: their factors stay, no new ones
+        self._update(g, vals, stamps)
+        self._k = k
+        self._t_kf = tf.t_s
+        self._state = gtsam.NavState(self.estimate.atPose3(X(k)), self.estimate.atVector(V(k)))
+        self._bias = self.estimate.atConstantBias(B(k))
+        self._pim.resetIntegrationAndSetBias(self._bias)
+
+    def _triangulate(self, obs, poses) -> np.ndarray | None:
+        c = self.cfg
+        cams = gtsam.Pose3Vector([poses[kk].compose(self.body_P_cam) for kk, _ in obs])
+        meas = gtsam.Point2Vector([gtsam.Point2(*pp) for _, pp in obs])
+        try:
+            pt = gtsam.triangulatePoint3(cams, self.K, meas, 1e-9, True)
+        except RuntimeError:
+            return None
+        rays = [(pt - np.asarray(cp.translation())) / max(
+            np.linalg.norm(pt - np.asarray(cp.translation())), 1e-9) for cp in cams]
+        widest = max(math.degrees(math.acos(float(np.clip(np.dot(a, b), -1.0, 1.0))))
+                     for a in rays for b in rays)
+        if widest < c.min_ray_angle_deg:
+            return None  # too little baseline: the depth is not determined
+        for cam_pose, (_, pp) in zip(cams, obs, strict=True):
+            pc = cam_pose.transformTo(pt)
+            if not (c.min_depth_m < pc[2] < c.max_depth_m):
+                return None
+            cam = gtsam.PinholeCameraCal3_S2(cam_pose, self.K)
+            if np.linalg.norm(cam.project(pt) - pp) > c.max_reproj_px:
+                return None
+        return pt
+
+    def _reset(self, t_s: float) -> None:
+        """Start a new estimator from the last good state (a new reset_counter)."""
+        self.reset_counter += 1
+        pose, vel, bias = self._state.pose(), self._state.velocity(), self._bias
+        self._new_smoother()
+        self._tracks.clear()
+        self._k += 1
+        k = self._k
+        g = gtsam.NonlinearFactorGraph()
+        g.add(gtsam.PriorFactorPose3(X(k), pose, gtsam.noiseModel.Isotropic.Sigma(6, 0.05)))
+        g.add(gtsam.PriorFactorVector(V(k), vel, gtsam.noiseModel.Isotropic.Sigma(3, 0.2)))
+        g.add(gtsam.PriorFactorConstantBias(B(k), bias, gtsam.noiseModel.Isotropic.Sigma(6, 0.05)))
+        v = gtsam.Values()
+        v.insert(X(k), pose)
+        v.insert(V(k), vel)
+        v.insert(B(k), bias)
+        self._update(g, v, {X(k): t_s, V(k): t_s, B(k): t_s})
+        self._pim.resetIntegrationAndSetBias(bias)
+        self._t_kf = t_s
+
+    def _emit(self, t_s: float, keyframe: bool, nav=None) -> VioState:
+        nav = nav or self._state
+        pose = nav.pose()
+        q = pose.rotation().toQuaternion()
+        n_lm = sum(1 for t in self._tracks.values() if t.key is not None)
+        s = VioState(t_s, np.asarray(pose.translation(), float),
+                     np.array([q.w(), q.x(), q.y(), q.z()]), np.asarray(nav.velocity(), float),
+                     keyframe, n_lm, self.reset_counter)
+        self.states.append(s)
+        return s
