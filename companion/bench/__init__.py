@@ -27,6 +27,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "companion.bench.planner_bench",
         "grid Dijkstra/A* vs skimage MCP_Geometric vs pure Python on 100², 1000², 2000²",
     ),
+    "vio": (
+        "companion.bench.vio_bench",
+        "VIO accuracy (vs ground truth) and per-frame cost on a recorded SITL flight",
+    ),
     "maze": (
         "companion.bench.maze_bench",
         "start-to-goal flights in seeded SITL mazes through the planner (paper Table 12)",

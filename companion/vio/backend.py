@@ -18,8 +18,9 @@ heading. Factors:
   poses the IMU factors hold in metres. (An in-flight initialisation from a moving start,
   VINS-Mono's visual-inertial alignment, is not built.)
 
-The smoother is ``IncrementalFixedLagSmoother`` (iSAM2 with marginalisation of what is
-older than ``lag_s``). Between keyframes the state is predicted from the preintegrated IMU,
+The smoother is ``BatchFixedLagSmoother`` (Levenberg-Marquardt over the window, what is
+older than ``lag_s`` marginalised); ``IncrementalFixedLagSmoother`` (iSAM2) is the faster
+option. Between keyframes the state is predicted from the preintegrated IMU,
 so a pose comes out at the camera rate. A failed update (indeterminate system) resets the
 estimator from the last good state and counts a reset (``reset_counter``).
 """
@@ -48,9 +49,12 @@ class VioConfig:
     accel_noise_density: float = 1e-2  # m/s^2/sqrt(Hz)
     gyro_bias_walk: float = 1e-4  # rad/s^2/sqrt(Hz)
     accel_bias_walk: float = 1e-3  # m/s^3/sqrt(Hz)
-    pixel_sigma: float = 1.0
+    pixel_sigma: float = 2.0  # KLT + rendering noise; 1 px made the 640 px runs diverge
     lag_s: float = 3.0
     extra_iterations: int = 1
+    smoother: str = "batch"  # BatchFixedLagSmoother (LM over the window) or "incremental"
+    # (iSAM2: 2x faster, but 1 of 6 recorded runs hit an indeterminate system and diverged)
+    batch_iterations: int = 10
     min_obs_triangulate: int = 3
     max_reproj_px: float = 2.0
     min_depth_m: float = 0.2
@@ -136,9 +140,14 @@ class VioBackend:
         self._started = True
 
     def _new_smoother(self) -> None:
-        params = gtsam.ISAM2Params()
-        params.setRelinearizeThreshold(0.01)
-        self.smoother = gtsam.IncrementalFixedLagSmoother(self.cfg.lag_s, params)
+        if self.cfg.smoother == "batch":  # Levenberg-Marquardt over the whole window
+            lm = gtsam.LevenbergMarquardtParams()
+            lm.setMaxIterations(self.cfg.batch_iterations)
+            self.smoother = gtsam.BatchFixedLagSmoother(self.cfg.lag_s, lm)
+        else:
+            params = gtsam.ISAM2Params()
+            params.setRelinearizeThreshold(0.01)
+            self.smoother = gtsam.IncrementalFixedLagSmoother(self.cfg.lag_s, params)
         self.estimate = gtsam.Values()
 
     def _update(self, graph, values, stamps: dict[int, float]) -> None:
@@ -146,8 +155,8 @@ class VioBackend:
         for key, t in stamps.items():
             ts.insert((key, t))
         self.smoother.update(graph, values, ts)
-        for _ in range(self.cfg.extra_iterations):  # iSAM2 takes one Gauss-Newton step per
-            self.smoother.update()                   # update; new landmarks need a few
+        for _ in range(self.cfg.extra_iterations if self.cfg.smoother != "batch" else 0):
+            self.smoother.update()  # iSAM2 takes one Gauss-Newton step per update
         self.estimate = self.smoother.calculateEstimate()
 
     # ---- inputs ----
