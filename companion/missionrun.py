@@ -46,7 +46,8 @@ class FlightOutcome:
 class MappedFlight:
     """The executor + navigator + ground-truth map feed around a :class:`sitl.lockstep.Lockstep`."""
 
-    def __init__(self, sim, executor: MissionExecutor, navigator: Navigator, seed: int) -> None:
+    def __init__(self, sim, executor: MissionExecutor, navigator: Navigator, seed: int,
+                 truth_map: bool = True) -> None:
         self.sim = sim
         self.world = sim.vehicle.world
         self.executor = executor
@@ -54,9 +55,12 @@ class MappedFlight:
         self._rng = np.random.default_rng(seed)
         self._codec = Codec(1, 191)
         self._next_map_s = 0.0
+        self.truth_map = truth_map  # False: something else (VIO) feeds the navigator's map
 
     def look(self) -> None:
-        """Add what the forward camera's landmarks show now to the map."""
+        """Add what the forward camera's landmarks show now to the map (ground truth)."""
+        if not self.truth_map:
+            return
         from sitl.mappoints import visible_wall_points
         from sitl.rigid_body import quat_to_euler
 

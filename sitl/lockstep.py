@@ -198,6 +198,12 @@ class Lockstep:
         """Send a MAVLink message to the FC's UART (packed, delivered on the next FC step)."""
         self.rx_pending += (codec or self.codec).pack(msg)
 
+    def send_at(self, msg: Any, deliver_us: int, codec: Codec | None = None) -> None:
+        """Send ``msg`` to the FC's UART once the simulation reaches ``deliver_us`` (a
+        companion output that took that long to compute: VIO)."""
+        self._mocap_queue.append((int(deliver_us), (codec or self.vio_codec).pack(msg)))
+        self._mocap_queue.sort(key=lambda item: item[0])
+
     def step(self) -> None:
         """One firmware period: the FC steps once, then the physics runs 1000/FW_HZ steps of
         1 ms under the motor commands it produced (as the real ESCs hold them)."""

@@ -86,8 +86,12 @@ class _Track:
 class VioBackend:
     """Feed IMU samples and tracked frames in time order; read states out."""
 
-    def __init__(self, calib: CameraCalibration, config: VioConfig | None = None) -> None:
+    def __init__(self, calib: CameraCalibration, config: VioConfig | None = None,
+                 origin_ned: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 origin_yaw_rad: float = 0.0) -> None:
         self.calib = calib
+        self.origin = np.asarray(origin_ned, dtype=float)  # where the vehicle starts (home)
+        self.origin_yaw = float(origin_yaw_rad)
         self.cfg = config or VioConfig()
         c = self.cfg
         p = gtsam.PreintegrationParams.MakeSharedD(G_M_S2)
@@ -118,9 +122,9 @@ class VioBackend:
         # at rest the specific force is -g in body axes: roll/pitch from its direction
         roll = math.atan2(-acc[1], -acc[2])
         pitch = math.atan2(acc[0], math.hypot(acc[1], acc[2]))
-        r0 = gtsam.Rot3.RzRyRx(roll, pitch, 0.0)
+        r0 = gtsam.Rot3.RzRyRx(roll, pitch, self.origin_yaw)
         self._bias = gtsam.imuBias.ConstantBias(np.zeros(3), gyro)
-        self._state = gtsam.NavState(gtsam.Pose3(r0, np.zeros(3)), np.zeros(3))
+        self._state = gtsam.NavState(gtsam.Pose3(r0, self.origin), np.zeros(3))
         self._new_smoother()
         self._k = 0
         g = gtsam.NonlinearFactorGraph()
@@ -299,6 +303,17 @@ class VioBackend:
         self._update(g, v, {X(k): t_s, V(k): t_s, B(k): t_s})
         self._pim.resetIntegrationAndSetBias(bias)
         self._t_kf = t_s
+
+    def landmarks(self, ids=None, min_obs: int = 1) -> np.ndarray:
+        """(k, 3) world positions of the estimated landmarks (those of ``ids`` if given,
+        seen in at least ``min_obs`` keyframes)."""
+        out = []
+        for tid, tr in self._tracks.items():
+            if tr.key is None or (ids is not None and tid not in ids) or len(tr.obs) < min_obs:
+                continue
+            if self.estimate.exists(tr.key):
+                out.append(np.asarray(self.estimate.atPoint3(tr.key), float))
+        return np.asarray(out, dtype=float).reshape(-1, 3)
 
     def _emit(self, t_s: float, keyframe: bool, nav=None) -> VioState:
         nav = nav or self._state
