@@ -104,6 +104,18 @@ class OccupancyGrid:
         self.logodds[hit] = np.minimum(self.logodds[hit] + L_HIT, L_MAX)
         return used
 
+    def mark_free(self, n_m: float, e_m: float, radius_m: float) -> None:
+        """Free-space evidence for a disc: where the vehicle is, nothing else is (the camera
+        never sees the cells under and behind itself)."""
+        r0, c0 = self.cell(n_m, e_m)
+        k = math.ceil(radius_m / self.spec.cell_m)
+        rows, cols = self.logodds.shape
+        for r in range(max(r0 - k, 0), min(r0 + k + 1, rows)):
+            for c in range(max(c0 - k, 0), min(c0 + k + 1, cols)):
+                cn, ce = self.center(r, c)
+                if math.hypot(cn - n_m, ce - e_m) <= radius_m:
+                    self.logodds[r, c] = max(self.logodds[r, c] + L_MISS, L_MIN)
+
     def occupied(self) -> np.ndarray:
         """Cells believed occupied."""
         return self.logodds > L_OCCUPIED

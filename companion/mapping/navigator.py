@@ -48,6 +48,7 @@ class _Leg:
     s: float = 0.0
     v: float = 0.0
     t_last: float | None = None
+    exit_m: float = 0.0  # length of the exit segment out of an obstacle's margin (0: none)
 
 
 class Navigator:
@@ -74,6 +75,7 @@ class Navigator:
         self.switches = 0
         self.waits = 0  # setpoints slowed by unseen space ahead
         self.heading_hint: float | None = None
+        self._last_exit_m = 0.0
         self._next_replan_s = 0.0
         self._blocked: np.ndarray | None = None
         self._map_version = -1
@@ -142,6 +144,7 @@ class Navigator:
             pts[0] = start_ne
         else:
             pts = np.vstack([start_ne, pts])
+        self._last_exit_m = 0.0 if exit_ne == tuple(start_ne) else math.dist(start_ne, exit_ne)
         return pts, ""
 
     def reachable(self, start_ne: tuple[float, float], goal_ne: tuple[float, float]
@@ -161,7 +164,7 @@ class Navigator:
             self.leg, self.reason = None, why
             return False
         self.leg = _Leg(tuple(goal_ned), pos_ned[2], time_path(pts, self.v_max, self.a_max),
-                        t_last=now_s)
+                        t_last=now_s, exit_m=self._last_exit_m)
         self.reason = ""
         self._next_replan_s = now_s + self.replan_period_s
         self.heading_hint = self._hint(self.leg)
@@ -179,10 +182,21 @@ class Navigator:
         return cells
 
     def _remaining_blocked(self, leg: _Leg) -> bool:
+        """Does the rest of the path cross a blocked cell? While the leg is still on its exit
+        segment (planned out of an obstacle's margin the start was in), the blocked cells
+        before the first free one do not count: counting them would replan forever."""
         blocked = self.blocked()
         rows, cols = blocked.shape
-        return any(not (0 <= r < rows and 0 <= c < cols) or blocked[r, c]
-                   for r, c in self._remaining_cells(leg))
+        leaving = leg.exit_m > leg.s
+        for r, c in self._remaining_cells(leg):
+            if not (0 <= r < rows and 0 <= c < cols):
+                return True
+            if blocked[r, c]:
+                if not leaving:
+                    return True
+            else:
+                leaving = False
+        return False
 
     def _seen_distance(self, leg: _Leg, horizon_m: float) -> float:
         """Distance along the path to the first unseen cell (``horizon_m`` if none before)."""
@@ -220,7 +234,8 @@ class Navigator:
         new = time_path(pts, self.v_max, self.a_max)
         u = new.tangent_at(0.0)
         v0 = max(0.0, float(np.dot(leg.traj.tangent_at(leg.s) * leg.v, u)))
-        self.leg = _Leg(leg.goal, d_now, new, 0.0, min(v0, new.speed_limit_at(0.0)), now_s)
+        self.leg = _Leg(leg.goal, d_now, new, 0.0, min(v0, new.speed_limit_at(0.0)), now_s,
+                        self._last_exit_m)
         self.switches += 1
 
     def _altitude(self, leg: _Leg) -> float:

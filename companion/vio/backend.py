@@ -60,6 +60,8 @@ class VioConfig:
     min_depth_m: float = 0.2
     max_depth_m: float = 30.0
     min_ray_angle_deg: float = 1.5  # triangulation baseline: rays this far apart at least
+    zupt_parallax_px: float = 0.5  # image still and ...
+    zupt_gyro_rad_s: float = 0.05  # ... rates this small since the last keyframe: at rest
     landmark_prior_m: float = 5.0  # weak prior at the triangulated point: keeps a landmark
     # whose poses left the window well-posed (no indeterminate system), barely biases it
 
@@ -111,6 +113,8 @@ class VioBackend:
         self._k = -1
         self._t_last_imu: float | None = None
         self._last_sample: tuple[np.ndarray, np.ndarray] | None = None
+        self._max_rate = 0.0  # largest bias-corrected rate since the last keyframe
+        self.zupts = 0
         self._tracks: dict[int, _Track] = {}
         self._next_landmark = 0
         self.states: list[VioState] = []
@@ -163,12 +167,16 @@ class VioBackend:
             self.smoother.update()  # iSAM2 takes one Gauss-Newton step per update
         self.estimate = self.smoother.calculateEstimate()
 
+    def _gyro_bias(self) -> np.ndarray:
+        return np.asarray(self._bias.gyroscope(), float) if self._started else np.zeros(3)
+
     # ---- inputs ----
     def add_imu(self, t_s: float, gyro: np.ndarray, accel: np.ndarray) -> None:
         """One IMU sample (FRD, specific force), held until the next sample (zero-order
         hold): each is integrated over the time from its stamp to the next one's, and up to
         a frame's time exactly, so every keyframe pose is the state at its image's time."""
         gyro, accel = np.asarray(gyro, float), np.asarray(accel, float)
+        self._max_rate = max(self._max_rate, float(np.linalg.norm(gyro - self._gyro_bias())))
         if not self._started:
             self._rest_acc.append(accel)
             self._rest_gyro.append(gyro)
@@ -220,6 +228,16 @@ class VioBackend:
         vals.insert(V(k), pred.velocity())
         vals.insert(B(k), self._bias)
         stamps = {X(k): tf.t_s, V(k): tf.t_s, B(k): tf.t_s}
+        if tf.parallax_px < c.zupt_parallax_px and self._max_rate < c.zupt_gyro_rad_s:
+            # zero-velocity update: on the ground (or holding still) the image does not move
+            # and the gyro reads its bias; without it the IMU alone drifts while no landmark
+            # can be triangulated (no baseline), and the takeoff starts from a wrong state
+            g.add(gtsam.PriorFactorVector(V(k), np.zeros(3),
+                                          gtsam.noiseModel.Isotropic.Sigma(3, 0.01)))
+            g.add(gtsam.BetweenFactorPose3(X(k - 1), X(k), gtsam.Pose3(),
+                                           gtsam.noiseModel.Isotropic.Sigma(6, 0.005)))
+            self.zupts += 1
+        self._max_rate = 0.0
         poses = {k: pred.pose()}
         for key in range(max(0, k - 60), k):
             if self.estimate.exists(X(key)):

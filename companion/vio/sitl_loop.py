@@ -1,15 +1,14 @@
 """EXPERIMENTAL (issue 6, not used by the demo or any benchmark yet): VIO in the SITL loop.
 
-Known problems, measured on the maze survey (seed 0, 320 x 240), where the same VIO is
-accurate offline (0.1-0.2 m on flights the FC flew on mocap): in the loop, (1) with the
-estimate delivered 50 ms late the error grows from the takeoff (0.6 m at 5 s) and the
-estimator diverges (40 resets; the FC, which trusts every estimate it gets, followed it
-into the walls); with the delivery delayed by the wall-clock VIO time, one run flew its
-first legs at 0.10-0.15 m error; (2) the map built from VIO landmarks put walls into the
-corridors (poorly triangulated points) and the planner found no path. Needed before this
-flies missions: VIO health gating what goes to the FC (stop sending, so that the FC's
-vision-lost failsafe lands), the cause of the in-loop drift at takeoff, and a map-point
-quality filter better than the observation count.
+Status, maze survey (seed 0, 320 x 240): with zero-velocity updates on the ground the
+VIO error in the loop is 0.03 m mean over the first 30 s (takeoff, the first corridor, the
+first corner). Known problems: (1) the map built from VIO landmarks (seen in >= 5 keyframes)
+still has points inside the corridors; with the 0.35 m inflation they close the next
+corridor, the planner routes through unknown space outside the maze and the vehicle touches
+a wall; (2) after such contacts the estimator hits indeterminate systems and resets, and the
+FC, which trusts every estimate it gets, follows it: VIO health must gate what goes to the
+FC (stop sending, so that the FC's vision-lost failsafe lands) before this loop flies
+missions.
 
 Camera frames rendered at the true pose, the FC's HIGHRES_IMU in,
 VISION_POSITION_ESTIMATE out to the FC, VIO landmarks out to the map. No ground truth
@@ -32,6 +31,7 @@ import time
 
 import numpy as np
 
+from companion.mapping.navigator import VEHICLE_RADIUS_M
 from companion.vio.backend import VioBackend, VioConfig
 from companion.vio.calibration import CameraCalibration
 from companion.vio.frontend import FeatureTracker
@@ -102,6 +102,7 @@ class SitlVio:
         sim.send_at(msg, sim.t_us + int(self.latency_s * 1e6))
         self.sent += 1
         if self.navigator is not None and tf.keyframe:
+            self.navigator.grid.mark_free(state.pos[0], state.pos[1], VEHICLE_RADIUS_M)
             pts = self.vio.landmarks(set(tf.ids.tolist()), min_obs=MAP_MIN_OBS)
             if len(pts):
                 cam = state.pos + quat_to_rot(state.q) @ self.calib.t_body_cam

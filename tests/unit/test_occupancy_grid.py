@@ -98,3 +98,11 @@ def test_inflation_radius_and_errors():
     assert b[10, 13] and not b[10, 14] and b[12, 12] and not b[13, 13]
     with pytest.raises(VegError, match="cell size"):
         OccupancyGrid(GridSpec(cell_m=0.0))
+
+
+def test_the_vehicles_own_footprint_is_free_space():
+    grid = OccupancyGrid(GridSpec(size_m=(4.0, 4.0)))
+    grid.mark_free(2.0, 2.0, 0.2)
+    r, c = grid.cell(2.0, 2.0)
+    assert grid.known()[r, c] and not grid.occupied()[r, c]
+    assert not grid.known()[grid.cell(2.0, 2.5)]  # only the disc
