@@ -15,6 +15,16 @@ from tests.netutil import REPO, VEG, free_port
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
 
+def _start_sim(tmp_path, fc_port: int, duration_s: int = 40, mocap: bool = True):
+    """`veg sim` in the maze with the FC's UART on TCP ``fc_port``, given 3 s to come up."""
+    sim = subprocess.Popen([*VEG, "sim", "--world", "maze", *(["--mocap"] if mocap else []),
+                            "--duration", str(duration_s), "--fc", f"tcpin:127.0.0.1:{fc_port}",
+                            "--out", str(tmp_path / "s")],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(3)
+    return sim
+
+
 
 
 def test_gcs_sees_one_vehicle_through_the_companion(tmp_path):
@@ -23,10 +33,7 @@ def test_gcs_sees_one_vehicle_through_the_companion(tmp_path):
 
     fc_port, gcs_port = free_port(), free_port(socket.SOCK_DGRAM)
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
-    sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--mocap", "--duration", "40",
-                            "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
-                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    time.sleep(3)
+    sim = _start_sim(tmp_path, fc_port)
     comp = subprocess.Popen([*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}",
                              "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--duration", "25",
                              "--tlog-dir", str(tmp_path / "tlogs")],
@@ -57,10 +64,7 @@ def test_mission_upload_through_the_companion_is_served_in_the_autopilots_name(t
     """`veg mission upload` to the companion's API port: the companion answers for (1, 1)
     while the FC link (TCP to `veg sim`) still carries everything else."""
     fc_port, api_port = free_port(), free_port(socket.SOCK_DGRAM)
-    sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--duration", "40",
-                            "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
-                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    time.sleep(3)
+    sim = _start_sim(tmp_path, fc_port, mocap=False)
     comp = subprocess.Popen([*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}",
                              "--api", f"udpin:127.0.0.1:{api_port}", "--duration", "25"],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -97,10 +101,7 @@ def test_pymavlink_lists_and_sets_params_of_the_fc_and_the_companion(tmp_path):
 
     fc_port, gcs_port = free_port(), free_port(socket.SOCK_DGRAM)
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
-    sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--duration", "40",
-                            "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
-                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    time.sleep(3)
+    sim = _start_sim(tmp_path, fc_port, mocap=False)
     params_file = tmp_path / "companion_params.yaml"
     comp = subprocess.Popen([*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}",
                              "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--duration", "25",
@@ -162,10 +163,7 @@ def test_signed_gcs_link_with_a_pymavlink_ground_station(tmp_path):
     fc_port, gcs_port = free_port(), free_port(socket.SOCK_DGRAM)
     gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255)
     gcs.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
-    sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--mocap", "--duration", "40",
-                            "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
-                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    time.sleep(3)
+    sim = _start_sim(tmp_path, fc_port)
     comp = subprocess.Popen([*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}",
                              "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--duration", "25",
                              "--signing-key", str(key_file)],
@@ -207,10 +205,7 @@ def test_companion_restart_resyncs_with_a_flying_fc_without_a_motor_jump(tmp_pat
     from pymavlink import mavutil
 
     fc_port, api_port = free_port(), free_port(socket.SOCK_DGRAM)
-    sim = subprocess.Popen([*VEG, "sim", "--world", "maze", "--mocap", "--duration", "90",
-                            "--fc", f"tcpin:127.0.0.1:{fc_port}", "--out", str(tmp_path / "s")],
-                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    time.sleep(3)
+    sim = _start_sim(tmp_path, fc_port, duration_s=90)
     cmd = [*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}", "--api",
            f"udpin:127.0.0.1:{api_port}", "--duration", "60"]
     first = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
