@@ -75,6 +75,7 @@ class Navigator:
         self.switches = 0
         self.waits = 0  # setpoints slowed by unseen space ahead
         self.heading_hint: float | None = None
+        self.acc_ff = (0.0, 0.0, 0.0)  # acceleration feed-forward of the last setpoint
         self._last_exit_m = 0.0
         self._next_replan_s = 0.0
         self._blocked: np.ndarray | None = None
@@ -273,12 +274,18 @@ class Navigator:
                 if v_seen < v_cap:
                     v_cap = v_seen
                     self.waits += 1
+        v_before = leg.v
         leg.v = min(v_cap, leg.v + self.a_max * dt)
         leg.s = min(leg.s + leg.v * dt, leg.traj.length_m)
         if leg.s >= leg.traj.length_m:
             leg.v = 0.0
         p = leg.traj.position_at(leg.s)
-        v = leg.traj.tangent_at(leg.s) * leg.v
+        u = leg.traj.tangent_at(leg.s)
+        v = u * leg.v
+        # acceleration feed-forward along the path (the FC adds it to its PD output): without
+        # it the vehicle lagged its setpoint by up to 0.18 m while speeding up
+        a = (leg.v - v_before) / dt if dt > 0 else 0.0
+        self.acc_ff = (float(u[0] * a), float(u[1] * a), 0.0)
         self.heading_hint = self._hint(leg)
         d = self._altitude(leg)
         vd = 0.0

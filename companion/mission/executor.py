@@ -64,6 +64,7 @@ def is_home_line(items: Sequence[Item], index: int) -> bool:
         return False
     return MAV_CMD_NAV_WAYPOINT not in later[: later.index(MAV_CMD_NAV_TAKEOFF)]
 POS_VEL_YAW_MASK = 0b0000_1001_1100_0000  # use position, velocity, yaw
+POS_VEL_ACC_YAW_MASK = 0b0000_1000_0000_0000  # and acceleration feed-forward
 YAW_RATE_MAX = math.radians(90.0)  # heading slew toward the direction of travel
 HEADING_MIN_SPEED = 0.1  # below this the heading is held
 TURN_FIRST_RAD = math.radians(30.0)  # a planned leg this far off the heading: turn, then go
@@ -159,11 +160,12 @@ class MissionExecutor:
         p = list(params) + [0.0] * (7 - len(params))
         return self._mav.MAVLink_command_long_message(1, 1, command, 0, *p)
 
-    def _target(self, n, e, d, vel=(0.0, 0.0, 0.0), yaw=None) -> Any:
+    def _target(self, n, e, d, vel=(0.0, 0.0, 0.0), yaw=None, acc=None) -> Any:
         if yaw is None:
             yaw = self.yaw or 0.0
+        mask = POS_VEL_YAW_MASK if acc is None else POS_VEL_ACC_YAW_MASK
         return self._mav.MAVLink_set_position_target_local_ned_message(
-            0, 1, 1, self._mav.MAV_FRAME_LOCAL_NED, POS_VEL_YAW_MASK, n, e, d, *vel, 0, 0, 0,
+            0, 1, 1, self._mav.MAV_FRAME_LOCAL_NED, mask, n, e, d, *vel, *(acc or (0, 0, 0)),
             yaw, 0)
 
     def _text(self, text: str, severity: int = 6) -> Any:
@@ -348,7 +350,8 @@ class MissionExecutor:
         sp = nav.setpoint(now_s)
         if sp is None:  # the map closed the way and no other path exists
             return self._unreachable(nav.reason)
-        return [self._target(*sp[0], vel=sp[1], yaw=self._heading(sp[1], nav.heading_hint))]
+        return [self._target(*sp[0], vel=sp[1], yaw=self._heading(sp[1], nav.heading_hint),
+                             acc=nav.acc_ff)]
 
     def _unreachable(self, why: str) -> list[Any]:
         seq = self.store.mission[self.index].seq if self.index < len(self.store.mission) else -1
