@@ -13,6 +13,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -142,9 +143,14 @@ def is_fresh(folder: Path) -> bool:
     return _stamp_of(folder) == input_stamp()
 
 
+# mavgen writes the day it ran into every C version.h: a tree generated yesterday is not
+# stale for that (the check failed on the first run after midnight)
+_BUILD_DATE = re.compile(rb'#define MAVLINK_BUILD_DATE "[^"]*"')
+
+
 def _tree_bytes(folder: Path) -> dict[str, bytes]:
     return {
-        str(p.relative_to(folder)): p.read_bytes()
+        str(p.relative_to(folder)): _BUILD_DATE.sub(b"#define MAVLINK_BUILD_DATE", p.read_bytes())
         for p in sorted(folder.rglob("*"))
         if p.is_file() and "__pycache__" not in p.parts
     }

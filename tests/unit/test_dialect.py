@@ -132,3 +132,15 @@ int main(void) {
     assert msg.confidence == pytest.approx(0.875)
     assert (msg.x, msg.y, msg.z) == pytest.approx((1.5, -2.5, -0.75))
     assert msg.get_srcComponent() == 100
+
+
+def test_the_day_mavgen_ran_does_not_make_the_tree_stale(tmp_path):
+    from companion.link.dialect import _tree_bytes
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    for d, day in ((a, "Sun Dec 13 2026"), (b, "Mon Dec 14 2026")):
+        d.mkdir()
+        (d / "version.h").write_text(f'#define MAVLINK_BUILD_DATE "{day}"\n#define X 1\n')
+    assert _tree_bytes(a) == _tree_bytes(b)
+    (b / "version.h").write_text('#define MAVLINK_BUILD_DATE "x"\n#define X 2\n')
+    assert _tree_bytes(a) != _tree_bytes(b)  # anything else still counts
