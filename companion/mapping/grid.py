@@ -48,10 +48,11 @@ L_OCCUPIED = 0.5
 class OccupancyGrid:
     """Log-odds occupancy grid updated from map points and the camera position."""
 
-    def __init__(self, spec: GridSpec = GridSpec()) -> None:
+    def __init__(self, spec: GridSpec = GridSpec(), occupied_logodds: float = L_OCCUPIED) -> None:
         if not spec.cell_m > 0:
             raise VegError(f"occupancy grid: cell size {spec.cell_m} m must be > 0")
         self.spec = spec
+        self.occupied_logodds = occupied_logodds  # 0.5: one hit is a wall; 1.2: two
         self.logodds = np.zeros(spec.shape, dtype=np.float32)
         self.outside = 0  # points that fell outside the grid
 
@@ -118,7 +119,7 @@ class OccupancyGrid:
 
     def occupied(self) -> np.ndarray:
         """Cells believed occupied."""
-        return self.logodds > L_OCCUPIED
+        return self.logodds > self.occupied_logodds
 
     def known(self) -> np.ndarray:
         """Cells with any evidence (the rest is unknown)."""

@@ -325,13 +325,18 @@ class VioBackend:
     def landmarks(self, ids=None, min_obs: int = 1) -> np.ndarray:
         """(k, 3) world positions of the estimated landmarks (those of ``ids`` if given,
         seen in at least ``min_obs`` keyframes)."""
-        out = []
+        return self.landmarks_with_ids(ids, min_obs)[0]
+
+    def landmarks_with_ids(self, ids=None, min_obs: int = 1) -> tuple[np.ndarray, list[int]]:
+        """Like :meth:`landmarks`, with the track id of each point."""
+        out, tids = [], []
         for tid, tr in self._tracks.items():
             if tr.key is None or (ids is not None and tid not in ids) or len(tr.obs) < min_obs:
                 continue
             if self.estimate.exists(tr.key):
                 out.append(np.asarray(self.estimate.atPoint3(tr.key), float))
-        return np.asarray(out, dtype=float).reshape(-1, 3)
+                tids.append(tid)
+        return np.asarray(out, dtype=float).reshape(-1, 3), tids
 
     def _emit(self, t_s: float, keyframe: bool, nav=None) -> VioState:
         nav = nav or self._state

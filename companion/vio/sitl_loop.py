@@ -1,14 +1,13 @@
 """EXPERIMENTAL (issue 6, not used by the demo or any benchmark yet): VIO in the SITL loop.
 
-Status, maze survey (seed 0, 320 x 240): with zero-velocity updates on the ground the
-VIO error in the loop is 0.03 m mean over the first 30 s (takeoff, the first corridor, the
-first corner). Known problems: (1) the map built from VIO landmarks (seen in >= 5 keyframes)
-still has points inside the corridors; with the 0.35 m inflation they close the next
-corridor, the planner routes through unknown space outside the maze and the vehicle touches
-a wall; (2) after such contacts the estimator hits indeterminate systems and resets, and the
-FC, which trusts every estimate it gets, follows it: VIO health must gate what goes to the
-FC (stop sending, so that the FC's vision-lost failsafe lands) before this loop flies
-missions.
+Status, maze survey (seed 0, 320 x 240): with zero-velocity updates on the ground, each
+landmark (seen in >= 5 keyframes) put into the map once, and a map that needs two hits
+for a wall (``OccupancyGrid(occupied_logodds=1.2)``), the whole mission flies on VIO alone:
+every item reached, landed, but with 7 wall contacts: VIO drifts late in the flight (mean
+error 1.5 m, max 7 m, most of it in the last corridor) and the FC, which trusts every
+estimate it gets, follows it. Over the first 30 s the error is 0.03 m mean. Needed before
+this replaces mocap in the demo and benches: find the late drift, VIO health gating what
+goes to the FC (stop sending, so that the FC's vision-lost failsafe lands), relocalisation.
 
 Camera frames rendered at the true pose, the FC's HIGHRES_IMU in,
 VISION_POSITION_ESTIMATE out to the FC, VIO landmarks out to the map. No ground truth
@@ -68,6 +67,7 @@ class SitlVio:
         self.latencies_s: list[float] = []
         self.sent = 0
         self.errors_m: list[float] = []  # VIO vs truth at each output (for the record)
+        self._mapped: set[int] = set()  # landmarks already in the map (each goes in once)
 
     def __call__(self, sim) -> None:
         for m in sim.messages[self._seen:]:
@@ -103,7 +103,9 @@ class SitlVio:
         self.sent += 1
         if self.navigator is not None and tf.keyframe:
             self.navigator.grid.mark_free(state.pos[0], state.pos[1], VEHICLE_RADIUS_M)
-            pts = self.vio.landmarks(set(tf.ids.tolist()), min_obs=MAP_MIN_OBS)
+            new_ids = set(tf.ids.tolist()) - self._mapped
+            pts, ids = self.vio.landmarks_with_ids(new_ids, min_obs=MAP_MIN_OBS)
+            self._mapped |= set(ids)
             if len(pts):
                 cam = state.pos + quat_to_rot(state.q) @ self.calib.t_body_cam
                 self.navigator.update_map(pts, tuple(cam))
