@@ -77,6 +77,13 @@ class VioState:
     keyframe: bool
     landmarks: int
     reset_counter: int
+    tracking: str = "ok"  # "init" | "ok" | "degraded" (few landmarks: IMU carries) | "lost"
+    features: int = 0  # tracks in the frame
+
+
+#: Fewer landmarks in view than this and the estimate leans on the IMU: "degraded".
+MIN_LANDMARKS_OK = 20
+LOST_AFTER_RESET_S = 1.0  # "lost" for this long after a reset
 
 
 @dataclass
@@ -115,6 +122,7 @@ class VioBackend:
         self._last_sample: tuple[np.ndarray, np.ndarray] | None = None
         self._max_rate = 0.0  # largest bias-corrected rate since the last keyframe
         self.zupts = 0
+        self._reset_t = -np.inf
         self._tracks: dict[int, _Track] = {}
         self._next_landmark = 0
         self.states: list[VioState] = []
@@ -199,17 +207,18 @@ class VioBackend:
         if not self._started:
             if len(self._rest_acc) >= 50:  # 0.5 s at rest
                 self._start(tf.t_s)
-                return self._emit(tf.t_s, True)
+                return self._emit(tf, True)
             return None
         self._integrate_to(tf.t_s)
         if not tf.keyframe:
             pred = self._pim.predict(self._state, self._bias)
-            return self._emit(tf.t_s, False, pred)
+            return self._emit(tf, False, pred)
         try:
             self._add_keyframe(tf)
         except RuntimeError:  # gtsam's IndeterminantLinearSystemException and relatives
             self._reset(tf.t_s)
-        return self._emit(tf.t_s, True)
+            self._reset_t = tf.t_s
+        return self._emit(tf, True)
 
     # ---- keyframes ----
     def _add_keyframe(self, tf: TrackedFrame) -> None:
@@ -338,13 +347,20 @@ class VioBackend:
                 tids.append(tid)
         return np.asarray(out, dtype=float).reshape(-1, 3), tids
 
-    def _emit(self, t_s: float, keyframe: bool, nav=None) -> VioState:
+    def _emit(self, tf: TrackedFrame, keyframe: bool, nav=None) -> VioState:
+        t_s = tf.t_s
         nav = nav or self._state
         pose = nav.pose()
         q = pose.rotation().toQuaternion()
         n_lm = sum(1 for t in self._tracks.values() if t.key is not None)
+        if t_s - self._reset_t < LOST_AFTER_RESET_S:
+            tracking = "lost"
+        elif self._next_landmark == 0:
+            tracking = "init"  # no landmark yet: the IMU and the at-rest priors only
+        else:
+            tracking = "ok" if n_lm >= MIN_LANDMARKS_OK else "degraded"
         s = VioState(t_s, np.asarray(pose.translation(), float),
                      np.array([q.w(), q.x(), q.y(), q.z()]), np.asarray(nav.velocity(), float),
-                     keyframe, n_lm, self.reset_counter)
+                     keyframe, n_lm, self.reset_counter, tracking, len(tf.ids))
         self.states.append(s)
         return s

@@ -89,8 +89,8 @@ class SitlVio:
         self._seq += 1
         state = self.vio.add_frame(tf)
         self.latencies_s.append(time.perf_counter() - t0)
-        if state is None:
-            return
+        if state is None or state.tracking == "lost":
+            return  # nothing rather than a wrong estimate: the FC's vision-lost failsafe acts
         self.errors_m.append(float(np.linalg.norm(state.pos - s.pos_m)))
         roll, pitch, yaw = (float(v) for v in quat_to_euler(state.q))
         cov = [float("nan")] * 21

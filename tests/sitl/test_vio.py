@@ -21,3 +21,7 @@ def test_vio_tracks_a_recorded_maze_flight():
     assert 0.8 < run.path_vio_m / run.path_gt_m < 1.25  # metric scale, from the IMU
     assert run.ate_rmse_m < 1.5 and run.final_error_m < 2.5  # generous: the bench has figures
     assert run.keyframes > 50
+    tracking = [s.tracking for s in run.states]
+    assert tracking[0] == "init" and "lost" not in tracking
+    assert tracking.count("ok") > 0.7 * len(tracking)  # landmarks in view most of the flight
+    assert max(s.features for s in run.states) > 50

@@ -1,0 +1,43 @@
+"""VIO health: init until a landmark exists, lost for a second after a failed update (with
+a new reset_counter), and the estimate held by the zero-velocity update at rest."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from companion.vio.backend import VioBackend
+from companion.vio.calibration import sitl_calibration
+from companion.vio.frontend import TrackedFrame
+
+
+def _frame(t: float, keyframe: bool = True) -> TrackedFrame:
+    z = np.zeros((0, 2))
+    return TrackedFrame(0, t, np.zeros(0, dtype=np.int64), z, z, np.zeros(0, dtype=np.int64),
+                        keyframe, 0, 0, 0, 0, 0, 0.0, 0.0)
+
+
+def _at_rest(vio: VioBackend, t0: float, t1: float) -> None:
+    for t in np.arange(t0, t1, 0.01):
+        vio.add_imu(float(t), np.zeros(3), np.array([0.0, 0.0, -9.81]))
+
+
+def test_health_states_and_reset_counter(monkeypatch):
+    vio = VioBackend(sitl_calibration())
+    _at_rest(vio, 0.0, 0.6)
+    s = vio.add_frame(_frame(0.6))
+    assert s.tracking == "init" and s.reset_counter == 0
+    _at_rest(vio, 0.6, 1.6)
+    s = vio.add_frame(_frame(1.6))  # still, no features: ZUPT keeps it where it was
+    assert np.linalg.norm(s.pos) < 1e-3 and np.linalg.norm(s.vel) < 1e-2 and vio.zupts == 1
+
+    def fail(tf):
+        raise RuntimeError("Indeterminant linear system")
+
+    monkeypatch.setattr(vio, "_add_keyframe", fail)
+    _at_rest(vio, 1.6, 2.6)
+    s = vio.add_frame(_frame(2.6))
+    assert s.tracking == "lost" and s.reset_counter == 1
+    monkeypatch.undo()
+    _at_rest(vio, 2.6, 3.8)
+    s = vio.add_frame(_frame(3.8))
+    assert s.tracking == "init" and s.reset_counter == 1  # lost only for a second
