@@ -151,6 +151,7 @@ def sitl_run(params: dict[str, float], step_deg: float = STEP_DEG, airframe: str
     import pybullet as pb
 
     from sitl.lockstep import Lockstep, LockstepConfig
+    from sitl.rigid_body import quat_to_euler
 
     cfg = LockstepConfig(seed=seed, backend="pybullet", params=dict(params))
     if airframe:
@@ -175,10 +176,8 @@ def sitl_run(params: dict[str, float], step_deg: float = STEP_DEG, airframe: str
             orig(u, dt)
             clock[0] += dt
             s = veh.state
-            q = s.q
             rec_t.append(clock[0])
-            rec_roll.append(math.degrees(math.atan2(2 * (q[0] * q[1] + q[2] * q[3]),
-                                                    1 - 2 * (q[1] ** 2 + q[2] ** 2))))
+            rec_roll.append(math.degrees(float(quat_to_euler(s.q)[0])))
             rec_n.append(s.pos_m[0])
             rec_e.append(s.pos_m[1])
 

@@ -35,7 +35,8 @@ from companion.mapping.grid import OccupancyGrid
 from companion.mapping.planner import shortest_path
 from companion.mapping.trajectory import Trajectory, shortcut, supercover, time_path
 
-VEHICLE_RADIUS_M = 0.2  # airframe: rotor tip to tip / 2 (veg_quad.yaml, 0.4 m span)
+VEHICLE_RADIUS_M = 0.2  # airframe half-size (SITL's collision box: 0.16 m half-side, 0.226 m
+# half-diagonal; the margin below covers the rest and the tracking error)
 MARGIN_M = 0.15
 UNSEEN_MARGIN_M = 0.4  # stop this far short of the first unseen cell on the path
 
@@ -76,7 +77,6 @@ class Navigator:
         self.waits = 0  # setpoints slowed by unseen space ahead
         self.heading_hint: float | None = None
         self.acc_ff = (0.0, 0.0, 0.0)  # acceleration feed-forward of the last setpoint
-        self._last_exit_m = 0.0
         self._next_replan_s = 0.0
         self._blocked: np.ndarray | None = None
         self._map_version = -1
@@ -125,19 +125,20 @@ class Navigator:
 
     # ---- planning ----
     def _plan_xy(self, start_ne: tuple[float, float], goal_ne: tuple[float, float]
-                 ) -> tuple[np.ndarray | None, str]:
-        """Vertices from ``start_ne`` to ``goal_ne`` (see the module notes on the margin)."""
+                 ) -> tuple[np.ndarray | None, str, float]:
+        """(vertices from ``start_ne`` to ``goal_ne``, why not, length of the exit segment out
+        of an obstacle's margin the start is in: 0 when it is not; see the module notes)."""
         for what, p in (("start", start_ne), ("goal", goal_ne)):
             why = self.why_not_free(*p)
             if why and (what == "goal" or "outside" in why or self.snap(*p) is None):
-                return None, f"{what} {why}"
+                return None, f"{what} {why}", 0.0
         exit_ne = self.snap(*start_ne)
         blocked = self.blocked()
         path = shortest_path(blocked, self.grid.cell(*exit_ne), self.grid.cell(*goal_ne),
                              self.method)
         if path is None:
             return None, f"no path from ({start_ne[0]:.2f}, {start_ne[1]:.2f}) to " \
-                         f"({goal_ne[0]:.2f}, {goal_ne[1]:.2f})"
+                         f"({goal_ne[0]:.2f}, {goal_ne[1]:.2f})", 0.0
         verts = shortcut(path.cells, blocked)
         pts = np.array([self.grid.center(int(r), int(c)) for r, c in verts])
         pts[-1] = goal_ne  # the exact end, not the cell centre
@@ -145,13 +146,12 @@ class Navigator:
             pts[0] = start_ne
         else:
             pts = np.vstack([start_ne, pts])
-        self._last_exit_m = 0.0 if exit_ne == tuple(start_ne) else math.dist(start_ne, exit_ne)
-        return pts, ""
+        return pts, "", (0.0 if exit_ne == tuple(start_ne) else math.dist(start_ne, exit_ne))
 
     def reachable(self, start_ne: tuple[float, float], goal_ne: tuple[float, float]
                   ) -> str | None:
         """Why ``goal_ne`` cannot be reached from ``start_ne`` (None when it can)."""
-        pts, why = self._plan_xy(start_ne, goal_ne)
+        pts, why, _ = self._plan_xy(start_ne, goal_ne)
         return None if pts is not None else why
 
     def plan(self, now_s: float, pos_ned: tuple[float, float, float],
@@ -160,12 +160,12 @@ class Navigator:
         snapped = self.snap(*goal_ned[:2])
         if snapped is not None:
             goal_ned = (snapped[0], snapped[1], goal_ned[2])
-        pts, why = self._plan_xy(pos_ned[:2], goal_ned[:2])
+        pts, why, exit_m = self._plan_xy(pos_ned[:2], goal_ned[:2])
         if pts is None:
             self.leg, self.reason = None, why
             return False
         self.leg = _Leg(tuple(goal_ned), pos_ned[2], time_path(pts, self.v_max, self.a_max),
-                        t_last=now_s, exit_m=self._last_exit_m)
+                        t_last=now_s, exit_m=exit_m)
         self.reason = ""
         self._next_replan_s = now_s + self.replan_period_s
         self.heading_hint = self._hint(self.leg)
@@ -223,7 +223,7 @@ class Navigator:
         if goal != tuple(leg.goal[:2]):
             invalid = True  # the end of the leg is no longer a free place
             leg.goal = (goal[0], goal[1], leg.goal[2])
-        pts, why = self._plan_xy(tuple(here), goal)
+        pts, why, exit_m = self._plan_xy(tuple(here), goal)
         if pts is None:
             if invalid:
                 self.leg, self.reason = None, why
@@ -236,7 +236,7 @@ class Navigator:
         u = new.tangent_at(0.0)
         v0 = max(0.0, float(np.dot(leg.traj.tangent_at(leg.s) * leg.v, u)))
         self.leg = _Leg(leg.goal, d_now, new, 0.0, min(v0, new.speed_limit_at(0.0)), now_s,
-                        self._last_exit_m)
+                        exit_m)
         self.switches += 1
 
     def _altitude(self, leg: _Leg) -> float:

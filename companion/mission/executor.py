@@ -339,8 +339,7 @@ class MissionExecutor:
                 if now_s < self._next_target_s:
                     return []
                 self._next_target_s = now_s + 1.0 / self.target_hz
-                step = YAW_RATE_MAX / self.target_hz
-                self.yaw = math.remainder(yaw + max(-step, min(step, err)), 2 * math.pi)
+                self._heading((0.0, 0.0, 0.0), want)  # one slew step toward the leg
                 return [self._target(*self._seg_start)]  # hold while turning
             self._aligning = self._turning = False
         self._snapped_goal = nav.leg.goal if nav.leg is not None else None
