@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from companion.bench.results import RESULTS_DIR, print_provenance, print_table, write_result
+from companion.fw.gains import PEAK_TORQUE_FRACTION
 
 LOOP_HZ = 100
 MODEL_HZ = 1000
@@ -454,10 +455,13 @@ def _markdown(m: dict, rows_sitl: list, limit: dict) -> str:
         f"{'possible in principle' if lim < 0.06 else 'below the physical limit'} "
         f"(limit {lim * 1e3:.0f} ms), but only with bang-bang use of the motors: a linear "
         "state feedback asks for its largest torque at the instant of the step and less "
-        "after, so with the torque budget kept unsaturated (the design's 80 % of tau_max on "
-        f"a 5 deg step) its rise is {g(lv + '_rise_s') / lim:.1f} x the limit (raising the "
-        "budget to 95 % gained 5 ms in a trial run). Shaping the setpoint (a time-optimal "
-        "reference with torque feed-forward) is the way below that; not done yet.")
+        "after, so with the torque budget kept unsaturated (the design's "
+        f"{PEAK_TORQUE_FRACTION:.0%} of tau_max on a 5 deg step) its rise is "
+        f"{g(lv + '_rise_s') / lim:.1f} x the limit. The budget is the trade: at 80 % the "
+        "rise was 80.3 ms (session-2 run), at 90 % larger steps saturate a little longer "
+        "(30 deg: 60 ms against 50 ms) and a 40 ms motor lag overshoots more (table below). "
+        "Shaping the setpoint (a time-optimal reference with torque feed-forward) is the way "
+        "further below; not done (it costs flash the AVR build does not have).")
     if f"{lp}_rise_s" in m:
         lines.append(
             f"- LQR with the paper's Q = diag(5, 0.1), R = 0.01 (two states, no lag in the "

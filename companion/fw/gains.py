@@ -35,7 +35,7 @@ import numpy as np
 from companion.airframe import Airframe, load_airframe
 
 LOOP_HZ = 100  # firmware loop rate: the measured AVR step (simavr) fits 100 Hz, not more
-PEAK_TORQUE_FRACTION = 0.8  # of the available torque, on a 5 degree step
+PEAK_TORQUE_FRACTION = 0.9  # of the torque available, on a 5 deg step (0.8: 80.3 ms SITL rise)
 MAX_OVERSHOOT = 0.01
 STEP_RAD = math.radians(5.0)
 GAINS_HEADER = Path(__file__).resolve().parents[2] / "fc_firmware" / "generated" / "gains.h"

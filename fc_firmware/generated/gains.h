@@ -21,11 +21,11 @@
 #define FC_AF_TAU_MAX_YAW_NM 0.175632f
 
 /* LQR rows K = [angle, rate, delivered torque], tau_cmd = -K x (N m).
- * veg preset: saturation-aware, 5 deg step peak <= 80% of the
+ * veg preset: saturation-aware, 5 deg step peak <= 90% of the
  * available torque, overshoot <= 1% (linear model with motor lag). */
-#define FC_LQR_VEG_ROLL {6.69615f, 0.408652f, 1.09407f}  /* Q=diag(131.312, 0.0902371, 0) R=1.54476 */
-#define FC_LQR_VEG_PITCH {6.69615f, 0.408652f, 1.09407f}  /* Q=diag(131.312, 0.0902371, 0) R=1.54476 */
-#define FC_LQR_VEG_YAW {1.61007f, 0.228517f, 0.430644f}  /* Q=diag(131.312, 0.591378, 0) R=40.3269 */
+#define FC_LQR_VEG_ROLL {7.53317f, 0.444183f, 1.16371f}  /* Q=diag(131.312, 0.0902371, 0) R=1.16259 */
+#define FC_LQR_VEG_PITCH {7.53317f, 0.444183f, 1.16371f}  /* Q=diag(131.312, 0.0902371, 0) R=1.16259 */
+#define FC_LQR_VEG_YAW {1.81133f, 0.247736f, 0.461506f}  /* Q=diag(131.312, 0.591378, 0) R=31.3133 */
 #define FC_LQR_PAPER_ROLL {3.24182f, 0.491602f, 0.0f}  /* Q=diag(5, 0.1, 0) R=0.01 */
 #define FC_LQR_PAPER_PITCH {3.24182f, 0.491602f, 0.0f}  /* Q=diag(5, 0.1, 0) R=0.01 */
 #define FC_LQR_PAPER_YAW {3.38818f, 0.796007f, 0.0f}  /* Q=diag(1, 0.05, 0) R=0.01 */
