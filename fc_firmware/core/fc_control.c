@@ -3,6 +3,9 @@
  * hover-thrust and wind offsets) -> attitude setpoint + collective; attitude loop by the
  * selected controller: LQR (default), PID, or feedback linearisation + PD.
  */
+#ifndef FC_SPIN_COMP_EXTRA
+#define FC_SPIN_COMP_EXTRA 0.5f
+#endif
 #include <string.h>
 
 #include "fc.h"
@@ -160,7 +163,17 @@ void fc_attitude_control(fc_state_t *st, float dt) {
     fc_cross3(w, jw, g);
     for (uint8_t i = 0; i < 3; i++) tau[i] += g[i];
   }
-  if (st->yaw_free) tau[2] = 0.0f;
+  if (st->yaw_free) {
+    tau[2] = 0.0f;
+    /* Spin compensation: in motor-loss mode the body yaws at up to ~25 rad/s, so a torque
+     * asked for now arrives after the motor lag with the body turned by w_z T; ask for it
+     * in those future axes, v' = R_z(w_z T)^T v (the lag as a pure delay, T = T_m + dt/2:
+     * Mueller & D'Andrea 2014 use the spin explicitly in the same way). */
+    float phi = w[2] * (FC_AF_MOTOR_TAU_S + FC_SPIN_COMP_EXTRA * dt);
+    float c = cosf(phi), s = sinf(phi), tx = tau[0];
+    tau[0] = c * tx + s * tau[1];
+    tau[1] = -s * tx + c * tau[1];
+  }
 }
 
 /* Called after mixing: the observer runs the delivered torque through the motor lag

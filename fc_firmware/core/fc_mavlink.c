@@ -338,6 +338,9 @@ static uint8_t do_command(fc_state_t *st, uint16_t cmd, const float p[7]) {
       st->lost_motor = (int8_t)p[0];
       st->lost_motor_thrust = p[1] / 100.0f;
       st->failsafe |= FC_FS_MOTOR_LOSS;
+      /* the mission's last target must not steer the three-rotor flight: only targets
+       * sent after this command do (fc_modes.c, FC_MODE_MOTOR_LOSS) */
+      st->target.t_us = st->now_us - 0x40000000u;
       fc_set_mode(st, FC_MODE_MOTOR_LOSS);
       fc_statustext(st, SEV_CRITICAL, FC_TEXT_MOTOR_LOSS);
       return MAV_RESULT_ACCEPTED;

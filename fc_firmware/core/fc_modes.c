@@ -234,6 +234,13 @@ static uint8_t mode_setpoints(fc_state_t *st) {
       descend(st, FC_PARAM(st, LAND_SPEED));
       return 1;
     case FC_MODE_MOTOR_LOSS:
+      /* A fresh companion target steers the three-rotor flight to a landing zone (issue 8:
+       * the companion plans the route and the descent profile); without one the FC
+       * descends at ML_DESC_SPD over the last target or the point the fault happened. */
+      if (t->use_pos_xy && FC_ELAPSED(st->now_us, t->t_us) <= TARGET_TIMEOUT_US) {
+        memcpy(st->hold_pos, t->pos, 2 * sizeof(float));
+        return 1;
+      }
       descend(st, FC_PARAM(st, ML_DESC_SPD));
       return 1;
     case FC_MODE_RTL: {

@@ -1,0 +1,1 @@
+"""Rotor fault detection and identification (issue 8): model, collation, detectors."""
