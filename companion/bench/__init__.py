@@ -35,6 +35,11 @@ BENCHES: dict[str, tuple[str, str]] = {
         "companion.bench.maze_bench",
         "start-to-goal flights in seeded SITL mazes through the planner (paper Table 12)",
     ),
+    "faults": (
+        "companion.bench.faults_bench",
+        "rotor faults in SITL: model-based FDI vs the paper's threshold rule, emergency "
+        "landing on a zone, false alarms in fault-free flight (paper Tables 8 and 13)",
+    ),
     "link": (
         "companion.bench.link_bench",
         "link layer msgs/s and latency over codec, in-process, UDP, TCP and pty serial",

@@ -37,12 +37,16 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return demo.run(seed=args.seed, gcs=args.gcs, speed=_parse_speed(args.speed))
 
 
+TRIAL_BENCHES = ("maze", "faults")
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from companion import bench
 
     kwargs = {"trials": args.trials} if args.trials else {}
-    if args.trials and args.name != "maze":
-        raise VegError(f"--trials applies to `veg bench maze`, not to {args.name!r}")
+    if args.trials and args.name not in TRIAL_BENCHES:
+        raise VegError(f"--trials applies to `veg bench {'|'.join(TRIAL_BENCHES)}`, "
+                       f"not to {args.name!r}")
     bench.get(args.name)(quick=args.quick, seed=args.seed, **kwargs)
     return 0
 
@@ -326,7 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="; ".join(f"{k}: {v[1]}" for k, v in sorted(bench.BENCHES.items())))
     p.add_argument("--quick", action="store_true", help="small version for smoke tests (< 1 min)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--trials", type=int, default=0, help="maze: number of seeded mazes (20)")
+    p.add_argument("--trials", type=int, default=0,
+                   help="maze: seeded mazes (20); faults: trials per scenario and FDI (10)")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("dialect", help="the Veg MAVLink dialect (veg.xml)")

@@ -111,10 +111,12 @@ class ModelFdi:
         st = self.status
         st.t_us = iv.t1_us
         w0, w1, esc = iv.start.w_rad_s, iv.end.w_rad_s, True
+        band = np.zeros(4)
         if w0 is None or w1 is None:
             esc = False
             w0 = self._w_model if self._w_model is not None else iv.start.u * m.w_max_rad_s
-            w1, _ = m.expected_speed(w0, iv.start.u, iv.end.u, dt, self.cfg.fc_loop_s)
+            w1, band = m.expected_speed(w0, iv.start.u, iv.end.u, dt, self.cfg.fc_loop_s)
+            band = band + self.cfg.esc_sigma_fraction * m.w_max_rad_s
         self._w_model = w1
         if self.reported:
             st.state = FdiState.CONFIRMED  # latched: the vehicle is in its emergency
@@ -129,13 +131,17 @@ class ModelFdi:
         if self._refine:
             healthy[self._refine[0]] = 1.0
         t0, t1 = m.thrusts_n(w0) * healthy, m.thrusts_n(w1) * healthy
-        t_mean = 0.5 * (t0 + t1)
+        t_mean = m.mean_thrusts_n(w0, iv.start.u, w1, dt, self.cfg.fc_loop_s) * healthy
         rates = 0.5 * (iv.gyro0_rad_s + iv.gyro1_rad_s)
         pred = m.predict(t_mean, rates, dt)
         meas = np.array([*(iv.gyro1_rad_s - iv.gyro0_rad_s), iv.accel_z_mean_m_s2 * dt])
         raw = meas - pred
         r = raw - self.bias.x.ravel()
         sigma2 = self._sigma2(pred, t0, t1, dt, iv.n_imu)
+        if not esc:  # rotor speeds modelled, not measured: their error through the wrench
+            d_thrust = 2 * m.kf * w1 * band * healthy
+            j = np.array([*m.inertia_kg_m2, m.mass_kg])
+            sigma2 = sigma2 + (np.abs(m.effectiveness()) @ d_thrust / j * dt) ** 2
         wgt = 1.0 / sigma2
         g = m.signature(t_mean, dt)
         st.residuals = [float(v) for v in r / np.sqrt(sigma2)]

@@ -109,6 +109,35 @@ class RotorModel:
         band = (1 - a ** (n - 1)) * 0.5 * np.abs(u_next - u0) * self.w_max_rad_s
         return w, band
 
+    def mean_thrusts_n(self, w0_rad_s: np.ndarray, u0: np.ndarray, w1_rad_s: np.ndarray,
+                       dt_s: float, loop_s: float, substeps: int = 5) -> np.ndarray:
+        """Mean thrust per rotor over an interval from the speeds at both ends.
+
+        The first loop period runs on the known ``u0``; the rest of the interval on the
+        one command that brings the lag from there to the measured end speed ``w1`` (for a
+        first-order lag that command is unique). The speed curve in between is integrated
+        in ``substeps`` per period: a trapezoid of the end thrusts misses the curvature of
+        ``w^2`` along the exponential by up to a quarter of the change (measured on
+        aggressive steps: 5-10 sigma residuals)."""
+        n = max(1, round(dt_s / loop_s))
+        h = loop_s / substeps
+        a_h = math.exp(-h / self.tau_m_s)
+        w_cmd0 = np.clip(u0, 0.0, 1.0) * self.w_max_rad_s
+        w = np.asarray(w0_rad_s, dtype=float).copy()
+        acc = np.zeros_like(w)
+        for _ in range(substeps):
+            w_next = a_h * w + (1 - a_h) * w_cmd0
+            acc += 0.5 * (w * w + w_next * w_next) * h
+            w = w_next
+        if n > 1:
+            a_rest = math.exp(-(n - 1) * loop_s / self.tau_m_s)
+            w_cmd = (np.asarray(w1_rad_s) - a_rest * w) / (1 - a_rest)
+            for _ in range((n - 1) * substeps):
+                w_next = a_h * w + (1 - a_h) * w_cmd
+                acc += 0.5 * (w * w + w_next * w_next) * h
+                w = w_next
+        return self.kf * acc / (n * loop_s)
+
     def lag_speed(self, w0_rad_s: np.ndarray, u: np.ndarray, dt_s: float) -> np.ndarray:
         """Rotor speeds after ``dt_s`` under commands ``u`` (0..1) from ``w0`` (the exact
         first-order motor lag toward ``u w_max``)."""

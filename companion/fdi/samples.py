@@ -5,8 +5,8 @@ ATTITUDE, LOCAL_POSITION_NED and, at the motor stream rate, SERVO_OUTPUT_RAW (th
 it just computed) and ESC_STATUS (the rotor speeds it read), all stamped with the same FC
 time. An :class:`Interval` runs from one motor sample to the next: the rotor speeds at both
 ends, the command that was applied from the start, the gyro at both ends and the mean
-specific force over it. Intervals across a gap in the IMU stream (a dropout) are not
-formed: the test never sees data it cannot trust.
+specific force over it. Intervals across a gap in the IMU stream (a dropout of more than
+one reading) are not formed: the test never sees data it cannot trust.
 """
 
 from __future__ import annotations

@@ -107,6 +107,12 @@ class MissionExecutor:
         self.reached_m = REACHED_M
         self.target_hz = TARGET_HZ
 
+    def abort(self, reason: str) -> None:
+        """Stop the mission now (an emergency took over): no more targets from here."""
+        if self.state not in ("idle", "done"):
+            self.state = "stopped"
+            self.reason = reason
+
     def apply_param(self, name: str, value: float) -> None:
         """Companion parameters (companion.params) that tune the executor."""
         if name == "EXEC_SPEED" and value > 0:

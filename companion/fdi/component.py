@@ -1,0 +1,150 @@
+"""The FDI and emergency-landing component of the companion (nav component 191).
+
+Sans-I/O like every component (``step(now_s, inbox) -> outbox``): it listens to the FC's
+telemetry, runs the model-based detector on every motor interval and reports
+VEG_FDI_STATUS at ``status_hz`` (and at once on a change of state). On a confirmed fault:
+
+1. STATUSTEXT CRITICAL to the GCS, naming the rotor and the estimated loss;
+2. the mission is aborted (``on_fault`` callback: the executor stops streaming);
+3. a loss of ``motor_loss_from`` or more (or one the channel cannot size): the FC is
+   commanded into motor-loss mode (VEG_CMD_DO_MOTOR_LOSS, re-sent until acknowledged);
+   a smaller one keeps four-rotor control;
+4. with landing zones configured: the zone is chosen (``emergency.choose_zone``) and the
+   route-then-descend profile streamed at 20 Hz until the FC disarms; without zones the FC
+   descends where it is.
+
+A second fault is reported the same way even when it is not survivable.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from companion.fdi.detector import ModelFdi, ModelFdiConfig
+from companion.fdi.emergency import (
+    EmergencyConfig,
+    EmergencyLanding,
+    LandingZone,
+    RoutePlanner,
+    choose_zone,
+    straight_route,
+    thrust_to_weight,
+)
+from companion.fdi.model import RotorModel
+from companion.fdi.samples import FC_COMPONENT_ID, FcSampleCollator
+from companion.fdi.status import FaultReport, FdiState
+from companion.link import dialect
+
+MAV_SEVERITY_CRITICAL = 2
+POS_VEL_MASK = 0b0000_1101_1100_0000  # position + velocity, no acceleration, no yaw (free)
+
+
+class FdiComponent:
+    """Rotor-fault monitor and emergency landing (see the module docstring)."""
+
+    def __init__(self, model: RotorModel, zones: Sequence[LandingZone] = (),
+                 config: ModelFdiConfig | None = None,
+                 emergency: EmergencyConfig | None = None,
+                 planner: RoutePlanner = straight_route,
+                 on_fault: Callable[[FaultReport], None] | None = None,
+                 system_id: int = 1, component_id: int = 191, status_hz: float = 5.0,
+                 motor_loss_from: float = 0.5) -> None:
+        self.model = model
+        self.detector = ModelFdi(model, config)
+        self.collator = FcSampleCollator()
+        self.zones = list(zones)
+        self.emergency_cfg = emergency or EmergencyConfig()
+        self.planner = planner
+        self.on_fault = on_fault
+        self.system_id = system_id
+        self.component_id = component_id
+        self.status_hz = status_hz
+        self.motor_loss_from = motor_loss_from
+        self.reports: list[FaultReport] = []
+        self.landing: EmergencyLanding | None = None
+        self._mav = dialect.load()
+        self._next_status_s = 0.0
+        self._last_state = FdiState.NOMINAL
+        self._pending_cmd: tuple[int, float] | None = None  # motor, next send time
+        self._pending_plan: tuple[FaultReport, float] | None = None
+        self._pos: np.ndarray | None = None
+        self._next_target_s = 0.0
+        self._want_offboard_s: float | None = None
+
+    def step(self, now_s: float, inbox: Sequence[Any]) -> list[Any]:
+        """Run the detector on what the FC sent; report, command and steer."""
+        out: list[Any] = []
+        new: list[FaultReport] = []
+        for msg in inbox:
+            if msg.get_srcComponent() != FC_COMPONENT_ID:
+                continue
+            kind = msg.get_type()
+            if kind == "LOCAL_POSITION_NED":
+                self._pos = np.array([msg.x, msg.y, msg.z])
+            elif kind == "COMMAND_ACK" and msg.command == self._mav.VEG_CMD_DO_MOTOR_LOSS:
+                self._pending_cmd = None
+            for iv in self.collator.feed(msg):
+                new += self.detector.update(iv)
+        for rep in new:
+            out += self._on_fault(now_s, rep)
+        if self._pending_plan is not None and now_s >= self._pending_plan[1]:
+            out += self._plan(now_s, self._pending_plan[0])
+        if self._pending_cmd is not None and now_s >= self._pending_cmd[1]:
+            motor = self._pending_cmd[0]
+            out.append(self._mav.MAVLink_command_long_message(
+                1, 1, self._mav.VEG_CMD_DO_MOTOR_LOSS, 0, motor, 0, 0, 0, 0, 0, 0))
+            self._pending_cmd = (motor, now_s + 0.2)
+        st = self.detector.status
+        if st.state != self._last_state or now_s >= self._next_status_s:
+            self._last_state = st.state
+            self._next_status_s = now_s + 1.0 / self.status_hz
+            out.append(st.to_mavlink(self._mav))
+        if self._want_offboard_s is not None and now_s >= self._want_offboard_s:
+            self._want_offboard_s = None  # four rotors left: fly the route in offboard mode
+            out.append(self._mav.MAVLink_command_long_message(
+                1, 1, self._mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0))
+        if self.landing is not None and now_s >= self._next_target_s and self.collator.armed:
+            self._next_target_s = now_s + 0.05
+            pos, vel = self.landing.target(now_s)
+            out.append(self._mav.MAVLink_set_position_target_local_ned_message(
+                0, 1, 1, self._mav.MAV_FRAME_LOCAL_NED, POS_VEL_MASK, *map(float, pos),
+                *map(float, vel), 0, 0, 0, 0, 0))
+        return out
+
+    def _on_fault(self, now_s: float, rep: FaultReport) -> list[Any]:
+        self.reports.append(rep)
+        if self.on_fault is not None:
+            self.on_fault(rep)
+        text = rep.describe() if len(self.reports) == 1 else f"second fault: {rep.describe()}"
+        out = [self._mav.MAVLink_statustext_message(MAV_SEVERITY_CRITICAL,
+                                                   text[:50].encode(), 0, 0)]
+        # the dynamics channel refines its loss estimate over the next intervals (0.1 s)
+        wait = 0.1 if rep.channel == "dynamics" else 0.0
+        self._pending_plan = (rep, now_s + wait)
+        return out
+
+    def _plan(self, now_s: float, rep: FaultReport) -> list[Any]:
+        self._pending_plan = None
+        loss = float(self.detector.loss[rep.motor]) if rep.channel == "dynamics" \
+            else rep.thrust_loss
+        ml_mode = not (loss < self.motor_loss_from) or len(self.reports) > 1
+        if ml_mode:
+            self._pending_cmd = (rep.motor, now_s)
+        twr = thrust_to_weight(self.model, rep.motor, 1.0 if ml_mode else loss)
+        out: list[Any] = []
+        if self.zones and self._pos is not None and len(self.reports) == 1:
+            choice = choose_zone(self.zones, self._pos, twr, self.emergency_cfg, self.planner)
+            self.landing = EmergencyLanding(choice, self._pos, now_s, twr, self.emergency_cfg)
+            out.append(self._mav.MAVLink_statustext_message(
+                MAV_SEVERITY_CRITICAL,
+                f"FDI: landing at zone {choice.zone.name}, {choice.route_m:.1f} m"[:50].encode(),
+                0, 0))
+        elif not self.zones and len(self.reports) == 1:
+            out.append(self._mav.MAVLink_statustext_message(
+                MAV_SEVERITY_CRITICAL, b"FDI: no landing zones, descending in place", 0, 0))
+        if not ml_mode and self.landing is not None:
+            self._want_offboard_s = now_s + 0.1  # after the first targets: the FC asks for a stream
+        return out

@@ -1,0 +1,179 @@
+"""Emergency landing after a rotor fault: choose a landing zone, route there, descend.
+
+Sans-I/O (DESIGN.md §3): :class:`EmergencyLanding` is given the time and the vehicle's
+position and returns the position target (with velocity feed-forward) to stream at 20 Hz;
+the flight controller, in motor-loss mode, follows it with the remaining rotors (yaw free)
+and falls back to its own descent if the stream stops.
+
+Zone choice:
+
+* ``nearest`` (the paper's rule): the zone nearest by Euclidean distance.
+* ``reachable`` (default): zones ranked by the length of the route the planner finds to
+  them (a zone behind a wall is far, whatever the straight line says); a zone is feasible
+  when the thrust left can hold altitude with a margin and the route fits ``max_range_m``,
+  or, when it cannot, when the descent at ``descent_speed`` reaches it before the ground.
+
+Profile: cruise along the route at altitude (reduced speed after a total loss), then
+``z(t) = z0 - v t`` over the zone (the paper's descent) at ``descent_speed_m_s``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.errors import VegError
+from companion.fdi.model import RotorModel
+
+#: start (n, e), goal (n, e) -> route polyline (k, 2) including both ends, or None (blocked)
+RoutePlanner = Callable[[np.ndarray, np.ndarray], np.ndarray | None]
+POLICIES = ("reachable", "nearest")
+
+
+@dataclass(frozen=True)
+class LandingZone:
+    """A place the vehicle may land in an emergency (local NED, metres)."""
+
+    name: str
+    north_m: float
+    east_m: float
+
+
+@dataclass(frozen=True)
+class EmergencyConfig:
+    """Settings of :class:`EmergencyLanding`."""
+
+    policy: str = "reachable"
+    cruise_speed_total_m_s: float = 0.5  # after a total rotor loss (spinning, three rotors)
+    cruise_speed_partial_m_s: float = 1.0
+    descent_speed_m_s: float = 0.5
+    max_range_m: float = 30.0
+    hold_margin: float = 1.15  # thrust/weight needed to cruise at altitude
+    accel_m_s2: float = 0.5  # ramp of the cruise speed
+
+
+def thrust_to_weight(model: RotorModel, motor: int, loss: float) -> float:
+    """Thrust/weight left with rotor ``motor`` at ``1 - loss`` of its thrust.
+
+    Roll and pitch balance about the diagonal through the two healthy side rotors asks the
+    damaged rotor's diagonal partner to give no more than the damaged one: the vertical
+    thrust left is ``2 T_max + 2 (1 - loss) T_max`` (yaw is let go; airframe file)."""
+    if not 0 <= motor < 4:
+        raise VegError(f"emergency: motor {motor} is not 0..3")
+    t_max = model.kf * model.w_max_rad_s**2
+    loss = min(max(loss if loss == loss else 1.0, 0.0), 1.0)
+    return (2 * t_max + 2 * (1 - loss) * t_max) / (model.mass_kg * 9.81)
+
+
+def straight_route(start: np.ndarray, goal: np.ndarray) -> np.ndarray:
+    """The planner for open ground: a straight line."""
+    return np.array([start, goal], dtype=float)
+
+
+def _length(route: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(route, axis=0), axis=1).sum())
+
+
+@dataclass(frozen=True)
+class ZoneChoice:
+    """The zone chosen and why."""
+
+    zone: LandingZone
+    route: np.ndarray
+    route_m: float
+    euclid_m: float
+    feasible: bool
+    ranking: list[tuple[str, float]]
+
+
+def choose_zone(zones: list[LandingZone], pos_ned: np.ndarray, twr: float,
+                cfg: EmergencyConfig, planner: RoutePlanner = straight_route) -> ZoneChoice:
+    """Pick a landing zone for the vehicle at ``pos_ned`` with thrust/weight ``twr`` left."""
+    if not zones:
+        raise VegError("emergency: no landing zones configured; the FC descends in place")
+    if cfg.policy not in POLICIES:
+        raise VegError(f"emergency: unknown policy {cfg.policy!r}; valid: {', '.join(POLICIES)}")
+    here = np.asarray(pos_ned[:2], dtype=float)
+    altitude = max(0.0, -float(pos_ned[2]))
+    speed = cfg.cruise_speed_total_m_s if twr < 1.5 else cfg.cruise_speed_partial_m_s
+    options = []
+    for z in zones:
+        goal = np.array([z.north_m, z.east_m])
+        euclid = float(np.linalg.norm(goal - here))
+        if cfg.policy == "nearest":
+            route, length = straight_route(here, goal), euclid
+        else:
+            route = planner(here, goal)
+            length = _length(route) if route is not None else math.inf
+        if twr >= cfg.hold_margin:
+            feasible = length <= cfg.max_range_m
+        else:  # sinking all the way: the ground comes first unless the zone is close
+            feasible = length <= altitude / cfg.descent_speed_m_s * speed
+        options.append((z, route, length, euclid, feasible))
+    key = 3 if cfg.policy == "nearest" else 2
+    ranked = sorted(options, key=lambda o: (not o[4] and cfg.policy != "nearest", o[key]))
+    z, route, length, euclid, feasible = ranked[0]
+    if route is None:
+        route = straight_route(here, np.array([z.north_m, z.east_m]))
+    return ZoneChoice(z, route, length, euclid, feasible,
+                      [(o[0].name, o[key]) for o in ranked])
+
+
+class EmergencyLanding:
+    """Route-then-descend profile to the chosen zone (see the module docstring)."""
+
+    def __init__(self, choice: ZoneChoice, start_ned: np.ndarray, t0_s: float, twr: float,
+                 cfg: EmergencyConfig | None = None) -> None:
+        self.cfg = cfg or EmergencyConfig()
+        self.choice = choice
+        self.route = choice.route
+        self.seg = np.linalg.norm(np.diff(self.route, axis=0), axis=1)
+        self.total_m = float(self.seg.sum())
+        self.z0 = float(start_ned[2])
+        self.t0 = t0_s
+        self.speed = (self.cfg.cruise_speed_total_m_s if twr < 1.5
+                      else self.cfg.cruise_speed_partial_m_s)
+        a, v = self.cfg.accel_m_s2, self.speed
+        # trapezoidal speed profile along the route
+        self.t_ramp = v / a
+        d_ramp = 0.5 * a * self.t_ramp**2
+        if 2 * d_ramp > self.total_m:
+            self.t_ramp = math.sqrt(self.total_m / a)
+            self.speed = a * self.t_ramp
+            d_ramp = self.total_m / 2
+        self.t_cruise_end = 2 * self.t_ramp + (self.total_m - 2 * d_ramp) / self.speed
+
+    def _along(self, t: float) -> tuple[float, float]:
+        """Distance along the route and speed at ``t`` s since the start."""
+        a, v, tr, te = self.cfg.accel_m_s2, self.speed, self.t_ramp, self.t_cruise_end
+        if t <= 0:
+            return 0.0, 0.0
+        if t < tr:
+            return 0.5 * a * t * t, a * t
+        d_ramp = 0.5 * a * tr * tr
+        if t < te - tr:
+            return d_ramp + v * (t - tr), v
+        if t < te:
+            tt = te - t
+            return self.total_m - 0.5 * a * tt * tt, a * tt
+        return self.total_m, 0.0
+
+    def target(self, now_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Position target (NED) and velocity feed-forward at ``now_s``."""
+        t = now_s - self.t0
+        d, v = self._along(t)
+        cum = np.concatenate([[0.0], np.cumsum(self.seg)])
+        i = int(np.clip(np.searchsorted(cum, d, side="right") - 1, 0, len(self.seg) - 1))
+        frac = (d - cum[i]) / self.seg[i] if self.seg[i] > 0 else 0.0
+        p = self.route[i] + frac * (self.route[i + 1] - self.route[i])
+        direction = (self.route[i + 1] - self.route[i]) / max(self.seg[i], 1e-9)
+        vel_ne = direction * v
+        if t < self.t_cruise_end:
+            z, vz = self.z0, 0.0
+        else:  # z(t) = z0 - v t (NED: z grows toward the ground), to below the surface
+            vz = self.cfg.descent_speed_m_s
+            z = min(self.z0 + vz * (t - self.t_cruise_end), 0.5)
+        return np.array([p[0], p[1], z]), np.array([vel_ne[0], vel_ne[1], vz])

@@ -1,0 +1,109 @@
+"""FDI on the real firmware in lockstep: a rotor loss found and landed on a zone; fault-free
+flight, missing ESC telemetry and IMU dropouts raise no fault."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.bench import faults_bench
+from companion.fdi.status import FdiState
+from sitl.lockstep import Lockstep, LockstepConfig
+
+pytestmark = pytest.mark.sitl
+
+
+def test_total_rotor_loss_in_hover_is_found_and_landed_on_the_zone():
+    r = faults_bench.trial("hover", 0, "model")  # seed 0: rotor 4 lost, 1.1 m/s wind
+    assert r["thrust_left"] == 0.0 and r["detected"] == 1
+    assert r["correct"] == 1 and r["detection_s"] <= 0.1
+    assert r["loss_est"] > 0.8
+    assert r["motor_loss_mode"] == 1
+    assert r["upright"] == 1 and r["touchdown_vz_m_s"] <= 1.0
+    assert r["touchdown_offset_m"] <= 0.3
+
+
+def test_fault_free_aggressive_flight_and_a_mass_change_raise_no_alarm():
+    with tempfile.TemporaryDirectory() as tmp:
+        for kind in ("aggressive", "mass_plus_20"):
+            seg = faults_bench.false_alarm_segment(kind, 7, 40.0, Path(tmp))
+            assert seg["tested_intervals"] > 1500, kind
+            assert seg["alarms_model"] == 0, (kind, seg["reports"])
+
+
+def _fly_with(cfg: LockstepConfig, seconds: float):
+    sim = Lockstep(cfg)
+    listen = faults_bench._Listener(faults_bench.RotorModel.from_airframe(sim.af), ("model",))
+    sim.ticks_hook.append(listen)
+    faults_bench._take_off(sim)
+    return sim, listen
+
+
+def test_without_esc_telemetry_the_detector_degrades_and_still_finds_a_loss():
+    sim, listen = _fly_with(LockstepConfig(seed=5, esc_telemetry=False), 0)
+    sim.stream_target(1.0, 1.0, -1.5, 10.0)
+    assert listen.reports == []
+    assert listen.model_fdi.status.state == FdiState.DEGRADED
+    assert "ESC" in listen.model_fdi.status.degraded_reason
+    sim.vehicle.rotors.faults.thrust_scale[1] = 0.0
+    t_fault = sim.t_s
+    sim.stream_target(1.0, 1.0, -1.5, 0.3)
+    assert [r[2].motor for r in listen.reports] == [1]
+    assert listen.reports[0][1] - t_fault <= 0.1
+
+
+def test_imu_dropouts_raise_no_fault():
+    sim, listen = _fly_with(LockstepConfig(seed=6), 0)
+    for _ in range(5):
+        sim.stream_target(0.5, 0.0, -1.5, 1.0)
+        sim.imu_ok = False
+        sim.stream_target(0.5, 0.0, -1.5, 0.1)
+        sim.imu_ok = True
+    sim.stream_target(0.0, 0.0, -1.5, 2.0)
+    assert listen.reports == []
+    assert listen.collator.intervals_skipped >= 5
+
+
+def _run_component(sim: Lockstep, comp, seconds: float, hz: float = 50.0) -> list:
+    """Step the companion component on the sim clock, its output into the FC's UART."""
+    sent = []
+    seen = len(sim.messages)
+    for _ in range(int(seconds * hz)):
+        sim.run(1.0 / hz)
+        inbox = sim.messages[seen:]
+        seen = len(sim.messages)
+        for msg in comp.step(sim.t_s, inbox):
+            sent.append(msg)
+            sim.send(msg)
+        if not sim.fw.debug().armed:
+            break
+    return sent
+
+
+def test_fdi_component_reports_commands_and_lands_on_the_zone():
+    from companion.fdi.component import FdiComponent
+    from companion.fdi.emergency import LandingZone
+
+    sim = Lockstep(LockstepConfig(seed=11, wind_m_s=2.0))
+    faults_bench._take_off(sim)
+    aborted = []
+    comp = FdiComponent(faults_bench.RotorModel.from_airframe(sim.af),
+                        zones=[LandingZone("pad", 2.0, -1.0), LandingZone("far", 9.0, 9.0)],
+                        on_fault=aborted.append)
+    _run_component(sim, comp, 2.0)
+    assert comp.reports == []
+    sim.vehicle.rotors.faults.thrust_scale[0] = 0.0
+    sent = _run_component(sim, comp, 30.0)
+    kinds = [m.get_type() for m in sent]
+    texts = [m.text for m in sent if m.get_type() == "STATUSTEXT"]
+    assert [r.motor for r in comp.reports] == [0] and len(aborted) == 1
+    assert texts[0].startswith("FDI: motor 1 fault") and "zone pad" in texts[1]
+    assert "VEG_FDI_STATUS" in kinds and "SET_POSITION_TARGET_LOCAL_NED" in kinds
+    assert any(m.get_type() == "COMMAND_LONG" and m.command == sim.mav.VEG_CMD_DO_MOTOR_LOSS
+               and m.param1 == 0 for m in sent)
+    assert not sim.fw.debug().armed  # landed and disarmed (the FC leaves MOTOR_LOSS then)
+    p = sim.vehicle.state.pos_m
+    assert np.hypot(p[0] - 2.0, p[1] + 1.0) <= 0.3

@@ -1,0 +1,184 @@
+"""FDI pieces without the simulator: model, collation, the CUSUM test, zone choice."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from companion.airframe import load_airframe
+from companion.errors import VegError
+from companion.fdi.baseline import ThresholdFdi
+from companion.fdi.detector import ModelFdi
+from companion.fdi.emergency import (
+    EmergencyConfig,
+    EmergencyLanding,
+    LandingZone,
+    choose_zone,
+    thrust_to_weight,
+)
+from companion.fdi.model import RPM_TO_RAD_S, RotorModel
+from companion.fdi.samples import FcSampleCollator, Interval, MotorSample
+from companion.fdi.status import FdiState
+
+MODEL = RotorModel.from_airframe(load_airframe("veg_quad"))
+
+
+def test_each_rotor_has_its_own_signature():
+    g = MODEL.signature(np.full(4, MODEL.hover_thrust_n), 0.02)
+    signs = {tuple(np.sign(g[:2, i]).astype(int)) for i in range(4)}
+    assert len(signs) == 4  # roll/pitch signs alone tell the rotors apart
+    assert np.all(g[3] > 0)  # less thrust: the specific force along z is less negative
+
+
+def test_thrust_to_weight_after_a_loss():
+    twr_total = thrust_to_weight(MODEL, 2, 1.0)
+    assert 1.0 < twr_total < thrust_to_weight(MODEL, 2, 0.5) < thrust_to_weight(MODEL, 2, 0.0)
+    with pytest.raises(VegError, match="motor 7"):
+        thrust_to_weight(MODEL, 7, 1.0)
+
+
+def _hover_interval(k: int, rng, lost: int = -1, loss: float = 0.0) -> Interval:
+    """A 20 ms hover interval made from the model itself, with sensor noise."""
+    w = np.full(4, math.sqrt(MODEL.hover_thrust_n / MODEL.kf))
+    thrust = MODEL.thrusts_n(w)
+    if lost >= 0:
+        thrust[lost] *= 1 - loss
+    d = MODEL.predict(thrust, np.zeros(3), 0.02)
+    g0 = rng.normal(0, 1.2e-3, 3)
+    g1 = g0 + d[:3] + rng.normal(0, 1.2e-3, 3)
+    u = w / MODEL.w_max_rad_s
+    s0 = MotorSample(k * 20_000, u, 1000 + 1000 * u, w)
+    s1 = MotorSample((k + 1) * 20_000, u, 1000 + 1000 * u, w)
+    return Interval(s0.t_us, s1.t_us, s0, s1, g0, g1, d[3] / 0.02 + rng.normal(0, 0.03), 3,
+                    1.5, True)
+
+
+def test_healthy_hover_raises_nothing_and_a_loss_is_found_and_sized():
+    rng = np.random.default_rng(0)
+    det = ModelFdi(MODEL)
+    for k in range(500):
+        assert det.update(_hover_interval(k, rng)) == []
+    assert det.status.state == FdiState.NOMINAL
+    reports = []
+    for k in range(500, 510):
+        reports += det.update(_hover_interval(k, rng, lost=2, loss=0.5))
+    assert [r.motor for r in reports] == [2]
+    assert reports[0].channel == "dynamics"
+    assert reports[0].t_us <= 502 * 20_000  # within two intervals
+    assert det.loss[2] == pytest.approx(0.5, abs=0.1)  # refined estimate
+    assert det.status.state == FdiState.CONFIRMED
+
+
+def test_no_test_on_the_ground():
+    rng = np.random.default_rng(1)
+    det = ModelFdi(MODEL)
+    for k in range(50):
+        iv = _hover_interval(k, rng, lost=1, loss=1.0)
+        grounded = Interval(iv.t0_us, iv.t1_us, iv.start, iv.end, iv.gyro0_rad_s,
+                            iv.gyro1_rad_s, iv.accel_z_mean_m_s2, 3, 0.05, True)
+        assert det.update(grounded) == []
+    assert det.samples_tested == 0
+
+
+def _msg(kind: str, **fields):
+    return SimpleNamespace(get_type=lambda: kind, get_srcComponent=lambda: 1, **fields)
+
+
+def _imu(t_us: int, zacc: float = -9.81):
+    return _msg("HIGHRES_IMU", time_usec=t_us, xgyro=0.0, ygyro=0.0, zgyro=0.0, zacc=zacc)
+
+
+def _servo(t_us: int, pwm: float = 1620):
+    return _msg("SERVO_OUTPUT_RAW", time_usec=t_us & 0xFFFFFFFF,
+                **{f"servo{i + 1}_raw": pwm for i in range(8)})
+
+
+def _esc(t_us: int, rpm: float):
+    return _msg("ESC_STATUS", time_usec=t_us, index=0, rpm=[int(rpm)] * 4)
+
+
+def test_collator_forms_intervals_and_skips_imu_gaps():
+    col = FcSampleCollator()
+    col.feed(_msg("LOCAL_POSITION_NED", z=-1.5))
+    out = []
+    t = 5_000_000_000  # past the uint32 wrap of SERVO_OUTPUT_RAW.time_usec
+    for k in range(11):
+        tk = t + k * 10_000
+        if k not in (1, 5, 6):  # one reading lost at 1, a 20 ms IMU dropout at 5-6
+            out += col.feed(_imu(tk))
+        if k % 2 == 0:
+            out += col.feed(_servo(tk))
+            out += col.feed(_esc(tk, 6000))
+    # 0->2 (one reading lost inside: kept), 2->4; not 4->6 and 6->8 (no IMU at 6); 8->10
+    assert [(iv.t0_us - t) // 10_000 for iv in out] == [0, 2, 8]
+    assert col.intervals_skipped == 2
+    iv = out[0]
+    assert iv.t1_us - iv.t0_us == 20_000 and iv.n_imu == 2
+    assert iv.end.w_rad_s == pytest.approx(np.full(4, 6000 * RPM_TO_RAD_S))
+    assert iv.altitude_m == 1.5
+
+
+def test_missing_esc_telemetry_degrades_and_says_so():
+    col = FcSampleCollator()
+    col.feed(_msg("LOCAL_POSITION_NED", z=-1.5))
+    col.feed(_msg("HEARTBEAT", base_mode=128))
+    det = ModelFdi(MODEL)
+    for k in range(20):
+        tk = k * 10_000
+        for iv in col.feed(_imu(tk)):
+            det.update(iv)
+        if k % 2 == 0:
+            col.feed(_servo(tk))
+    assert det.status.state == FdiState.DEGRADED
+    assert "ESC" in det.status.degraded_reason
+
+
+def test_threshold_baseline_flags_a_dead_esc_after_its_debounce():
+    base = ThresholdFdi(MODEL)
+    base.feed(_msg("LOCAL_POSITION_NED", z=-1.5))
+    base.feed(_msg("HEARTBEAT", base_mode=128))
+    base.feed(_msg("ATTITUDE", roll=0.0, pitch=0.0))
+    reports = []
+    for k in range(10):
+        t = k * 100_000
+        base.feed(_servo(t, 1600))
+        base.feed(_msg("ESC_STATUS", time_usec=t, index=0, rpm=[5700, 5700, 0, 5700]))
+        reports += base.feed(_imu(t))
+    assert [r.motor for r in reports] == [2]
+    assert reports[0].t_us == 200_000  # the third 10 Hz check
+
+
+def test_zone_choice_nearest_vs_reachable():
+    zones = [LandingZone("wall side", 2.0, 0.0), LandingZone("open", -4.0, 0.0)]
+
+    def planner(start, goal):  # a wall between the vehicle and the first zone
+        if goal[0] > 0:
+            return np.array([start, [0.0, 5.0], [2.0, 5.0], goal])
+        return np.array([start, goal])
+
+    pos = np.array([0.0, 0.0, -1.5])
+    near = choose_zone(zones, pos, 1.3, EmergencyConfig(policy="nearest"), planner)
+    best = choose_zone(zones, pos, 1.3, EmergencyConfig(), planner)
+    assert near.zone.name == "wall side"
+    assert best.zone.name == "open" and best.route_m == pytest.approx(4.0)
+    with pytest.raises(VegError, match="unknown policy 'closest'"):
+        choose_zone(zones, pos, 1.3, EmergencyConfig(policy="closest"))
+    with pytest.raises(VegError, match="no landing zones"):
+        choose_zone([], pos, 1.3, EmergencyConfig())
+
+
+def test_emergency_profile_cruises_then_descends_on_the_zone():
+    zone = LandingZone("A", 3.0, 4.0)
+    start = np.array([0.0, 0.0, -1.5])
+    choice = choose_zone([zone], start, 1.3, EmergencyConfig())
+    em = EmergencyLanding(choice, start, 10.0, 1.3)
+    p, v = em.target(10.0)
+    assert np.allclose(p, start) and np.allclose(v, 0)
+    mid, vmid = em.target(10.0 + em.t_cruise_end / 2)
+    assert mid[2] == -1.5 and np.linalg.norm(vmid[:2]) == pytest.approx(0.5)
+    end, vend = em.target(10.0 + em.t_cruise_end + 1.0)
+    assert np.allclose(end[:2], [3.0, 4.0]) and end[2] == pytest.approx(-1.0)
+    assert vend[2] == pytest.approx(0.5)
