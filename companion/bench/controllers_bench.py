@@ -457,9 +457,10 @@ def _markdown(m: dict, rows_sitl: list, limit: dict) -> str:
         "state feedback asks for its largest torque at the instant of the step and less "
         "after, so with the torque budget kept unsaturated (the design's "
         f"{PEAK_TORQUE_FRACTION:.0%} of tau_max on a 5 deg step) its rise is "
-        f"{g(lv + '_rise_s') / lim:.1f} x the limit. The budget is the trade: at 80 % the "
-        "rise was 80.3 ms (session-2 run), at 90 % larger steps saturate a little longer "
-        "(30 deg: 60 ms against 50 ms) and a 40 ms motor lag overshoots more (table below). "
+        f"{g(lv + '_rise_s') / lim:.1f} x the limit. The budget is the trade: a higher one "
+        "saturates larger steps longer and overshoots more with a long motor lag (tables below); the "
+        "run of 2026-12-13 at 80 % measured a rise of 80.3 ms and 50 ms of saturation on "
+        "the 30 deg step. "
         "Shaping the setpoint (a time-optimal reference with torque feed-forward) is the way "
         "further below; not done (it costs flash the AVR build does not have).")
     if f"{lp}_rise_s" in m:
