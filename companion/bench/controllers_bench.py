@@ -458,9 +458,9 @@ def _markdown(m: dict, rows_sitl: list, limit: dict) -> str:
         "after, so with the torque budget kept unsaturated (the design's "
         f"{PEAK_TORQUE_FRACTION:.0%} of tau_max on a 5 deg step) its rise is "
         f"{g(lv + '_rise_s') / lim:.1f} x the limit. The budget is the trade: a higher one "
-        "saturates larger steps longer and overshoots more with a long motor lag (tables below); the "
-        "run of 2026-12-13 at 80 % measured a rise of 80.3 ms and 50 ms of saturation on "
-        "the 30 deg step. "
+        "saturates larger steps longer and overshoots more with a long motor lag (tables "
+        "below); the run of 2026-12-13 at 80 % measured a rise of 80.3 ms and 50 ms of "
+        "saturation on the 30 deg step. "
         "Shaping the setpoint (a time-optimal reference with torque feed-forward) is the way "
         "further below; not done (it costs flash the AVR build does not have).")
     if f"{lp}_rise_s" in m:
