@@ -134,7 +134,25 @@ def test_bench_maze_flies_seeded_mazes_through_the_planner(tmp_path):
     assert len(list((tmp_path / "bench" / "maze").glob("trial_*.png"))) == 2
     assert "paper Table 12" in r.stdout and "STAGE" in r.stdout
     bad = veg("bench", "planner", "--trials", "3", env=env)
-    assert bad.returncode == 2 and "--trials applies to `veg bench maze`" in bad.stderr
+    assert bad.returncode == 2 and "--trials applies to `veg bench maze|faults`" in bad.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.sitl
+def test_bench_faults_quick_compares_both_detectors(tmp_path):
+    import os
+
+    env = {**os.environ, "VEG_RESULTS_DIR": str(tmp_path)}
+    r = veg("bench", "faults", "--quick", env=env)
+    assert r.returncode == 0, r.stderr
+    m = json.loads((tmp_path / "bench" / "faults.json").read_text())["metrics"]
+    assert m["trials_per_scenario"] == 2 and m["false_alarm_minutes"] == 1.0
+    for scenario in ("hover", "line", "turn"):  # generous: the full run finds 30/30 < 0.1 s
+        assert m[f"{scenario}_model_identified_correct"] == 2
+        assert m[f"{scenario}_model_detection_s_max"] < 0.2
+    assert m["model_false_alarms"] == 0
+    assert "paper Table 8" in r.stdout and "paper Table 13" in r.stdout
+    assert len(list((tmp_path / "bench" / "faults").glob("timeline_*.png"))) == 3
 
 
 @pytest.mark.slow
