@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from companion.airframe import load_airframe
+from companion.bench.controllers_bench import _airframe_variant
 from companion.bench.results import RESULTS_DIR, print_provenance, print_table, write_result
 from companion.fdi.baseline import ThresholdFdi
 from companion.fdi.detector import ModelFdi
@@ -207,18 +208,6 @@ def trial(scenario: str, seed: int, detector: str) -> dict:
 
 
 # ---- fault-free campaign ----
-def _airframe_mass_variant(tmp: Path, scale: float) -> str:
-    import yaml
-
-    from companion.airframe import AIRFRAME_DIR, DEFAULT_AIRFRAME
-
-    doc = yaml.safe_load((AIRFRAME_DIR / f"{DEFAULT_AIRFRAME}.yaml").read_text())
-    doc["mass_kg"] *= scale
-    path = tmp / f"mass_{scale}.yaml"
-    path.write_text(yaml.safe_dump(doc))
-    return str(path)
-
-
 FA_SEGMENTS = ("aggressive", "turbulence", "hard_landings", "mass_minus_20", "mass_plus_20")
 
 
@@ -230,7 +219,7 @@ def false_alarm_segment(kind: str, seed: int, seconds: float, tmp: Path) -> dict
     if kind == "turbulence":
         wind = 5.0
     if kind.startswith("mass"):
-        airframe = _airframe_mass_variant(tmp, 0.8 if "minus" in kind else 1.2)
+        airframe = _airframe_variant(tmp, mass=0.8 if "minus" in kind else 1.2)
     sim = Lockstep(LockstepConfig(seed=seed, airframe=airframe, wind_m_s=wind,
                                   wind_dir_rad=float(rng.uniform(0, 2 * math.pi))))
     model = RotorModel.from_airframe(load_airframe("veg_quad"))  # the detectors' nominal model

@@ -100,15 +100,20 @@ def test_bench_planner_quick_compares_costs_and_writes_a_figure(tmp_path):
     assert (tmp_path / "bench" / "planner.png").stat().st_size > 10_000
 
 
-@pytest.mark.slow
-@pytest.mark.sitl
-def test_bench_controllers_quick_steps_the_firmware_controllers(tmp_path):
+def _bench(tmp_path, name: str, *args: str):
+    """Run ``veg bench NAME ARGS`` with results under ``tmp_path``; (process, metrics)."""
     import os
 
     env = {**os.environ, "VEG_RESULTS_DIR": str(tmp_path)}
-    r = veg("bench", "controllers", "--quick", env=env)
+    r = veg("bench", name, *args, env=env)
     assert r.returncode == 0, r.stderr
-    m = json.loads((tmp_path / "bench" / "controllers.json").read_text())["metrics"]
+    return r, json.loads((tmp_path / "bench" / f"{name}.json").read_text())["metrics"]
+
+
+@pytest.mark.slow
+@pytest.mark.sitl
+def test_bench_controllers_quick_steps_the_firmware_controllers(tmp_path):
+    _, m = _bench(tmp_path, "controllers", "--quick")
     for kind in ("model", "sitl"):
         lqr, pid = m[f"lqr_veg_{kind}_5deg_rise_s"], m[f"pid_paper_{kind}_5deg_rise_s"]
         assert 0.02 < lqr < 0.2 and lqr < m[f"fbl_pd_veg_{kind}_5deg_rise_s"] < pid
@@ -140,12 +145,7 @@ def test_bench_maze_flies_seeded_mazes_through_the_planner(tmp_path):
 @pytest.mark.slow
 @pytest.mark.sitl
 def test_bench_faults_quick_compares_both_detectors(tmp_path):
-    import os
-
-    env = {**os.environ, "VEG_RESULTS_DIR": str(tmp_path)}
-    r = veg("bench", "faults", "--quick", env=env)
-    assert r.returncode == 0, r.stderr
-    m = json.loads((tmp_path / "bench" / "faults.json").read_text())["metrics"]
+    r, m = _bench(tmp_path, "faults", "--quick")
     assert m["trials_per_scenario"] == 2 and m["false_alarm_minutes"] == 1.0
     for scenario in ("hover", "line", "turn"):  # generous: the full run finds 30/30 < 0.1 s
         assert m[f"{scenario}_model_identified_correct"] == 2
