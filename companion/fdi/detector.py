@@ -140,8 +140,7 @@ class ModelFdi:
         sigma2 = self._sigma2(pred, t0, t1, dt, iv.n_imu)
         if not esc:  # rotor speeds modelled, not measured: their error through the wrench
             d_thrust = 2 * m.kf * w1 * band * healthy
-            j = np.array([*m.inertia_kg_m2, m.mass_kg])
-            sigma2 = sigma2 + (np.abs(m.effectiveness()) @ d_thrust / j * dt) ** 2
+            sigma2 = sigma2 + (np.abs(m.effectiveness) @ d_thrust / m.wrench_divisor * dt) ** 2
         wgt = 1.0 / sigma2
         g = m.signature(t_mean, dt)
         st.residuals = [float(v) for v in r / np.sqrt(sigma2)]
@@ -172,10 +171,8 @@ class ModelFdi:
     def _sigma2(self, pred, t0, t1, dt, n_imu) -> np.ndarray:
         """Residual variance per channel: sensor noise + model error (module docstring)."""
         cfg, m = self.cfg, self.model
-        eff = m.effectiveness()
-        change = (eff @ (t1 - t0))
-        j = np.array([*m.inertia_kg_m2, m.mass_kg])
-        trap = cfg.trapezoid_error * np.abs(change) / j * dt
+        change = m.effectiveness @ (t1 - t0)
+        trap = cfg.trapezoid_error * np.abs(change) / m.wrench_divisor * dt
         s_meas = np.array([2 * cfg.gyro_sigma_rad_s**2] * 3
                           + [(cfg.accel_sigma_m_s2 * dt) ** 2 / max(n_imu, 1)])
         floor = np.array([cfg.floor_dw_rad_s] * 3 + [cfg.floor_dvz_m_s])

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -68,28 +69,31 @@ class RotorModel:
         """Per-rotor thrust [N] of healthy rotors at speeds ``w_rad_s``."""
         return self.kf * np.square(w_rad_s)
 
+    @cached_property
     def effectiveness(self) -> np.ndarray:
         """(4, 4) map from rotor thrusts [N] to [tau_x, tau_y, tau_z] [N m] and F_z [N]."""
         x, y = self.hub_xy_m[:, 0], self.hub_xy_m[:, 1]
         return np.stack([-y, x, SPIN * self.km / self.kf, -np.ones(4)])
 
+    @cached_property
+    def wrench_divisor(self) -> np.ndarray:
+        """[J_xx, J_yy, J_zz, m]: what turns the wrench into rate and velocity change."""
+        return np.array([*self.inertia_kg_m2, self.mass_kg])
+
     def signature(self, thrusts_n: np.ndarray, dt_s: float) -> np.ndarray:
         """(4, 4): column i is what a total loss of rotor i's thrust ``thrusts_n[i]`` over
         ``dt_s`` adds to the residual [delta w (3) rad/s, delta v_z m/s]: minus its share of
         the wrench, the torque through J^-1 and the force through 1/m."""
-        b = self.effectiveness() * thrusts_n[None, :]
-        scale = np.array([*(1.0 / self.inertia_kg_m2), 1.0 / self.mass_kg]) * dt_s
-        return -b * scale[:, None]
+        b = self.effectiveness * thrusts_n[None, :]
+        return -b * (dt_s / self.wrench_divisor)[:, None]
 
     def predict(self, thrusts_n: np.ndarray, w_body_rad_s: np.ndarray,
                 dt_s: float) -> np.ndarray:
         """Expected [delta w (3) rad/s, delta v_z m/s] over ``dt_s`` with healthy rotors at
         mean thrusts ``thrusts_n`` (Euler's equation; specific force along body z)."""
-        wrench = self.effectiveness() @ thrusts_n
-        j = self.inertia_kg_m2
-        gyro = np.cross(w_body_rad_s, j * w_body_rad_s)
-        dw = (wrench[:3] - gyro) / j * dt_s
-        return np.array([*dw, wrench[3] / self.mass_kg * dt_s])
+        wrench = self.effectiveness @ thrusts_n
+        wrench[:3] -= np.cross(w_body_rad_s, self.inertia_kg_m2 * w_body_rad_s)
+        return wrench / self.wrench_divisor * dt_s
 
     def expected_speed(self, w0_rad_s: np.ndarray, u0: np.ndarray, u_next: np.ndarray,
                        dt_s: float, loop_s: float) -> tuple[np.ndarray, np.ndarray]:
