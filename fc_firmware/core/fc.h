@@ -101,7 +101,7 @@ typedef struct {
   float tau_est[3]; /* delivered torque, via the motor lag model (LQR observer) */
   float z_int;
   float xy_int[2];
-  float tilt_deg, a_xy_max; /* cached g tan(TILT_MAX_DEG) */
+  float tilt_deg, tan_tilt; /* cached tan(TILT_MAX_DEG) */
   uint8_t pos_div;          /* position loop decimation counter */
 } fc_control_t;
 

@@ -81,14 +81,16 @@ void fc_position_control(fc_state_t *st, float dt) {
   acc[0] += st->ctl.xy_int[0];
   acc[1] += st->ctl.xy_int[1];
   acc[2] += st->ctl.z_int;
-  if (st->ctl.tilt_deg != FC_PARAM(st, TILT_MAX_DEG)) { /* tanf only when the param changes */
-    st->ctl.tilt_deg = FC_PARAM(st, TILT_MAX_DEG);
-    st->ctl.a_xy_max = FC_G * tanf(st->ctl.tilt_deg * FC_DEG2RAD);
-  }
-  float a_xy_max = st->ctl.a_xy_max;
-  limit_xy(&acc[0], &acc[1], a_xy_max);
   /* never ask for less than 20 % of hover thrust, nor more than 90 % of g upwards */
   acc[2] = fc_clampf(acc[2], -0.9f * FC_G, 0.8f * FC_G);
+  if (st->ctl.tilt_deg != FC_PARAM(st, TILT_MAX_DEG)) { /* tanf only when the param changes */
+    st->ctl.tilt_deg = FC_PARAM(st, TILT_MAX_DEG);
+    st->ctl.tan_tilt = tanf(st->ctl.tilt_deg * FC_DEG2RAD);
+  }
+  /* Tilt limit on the thrust vector, not on g alone (PX4 ControlMath::limitTilt): F is
+   * m (a - g e3), so its tilt is atan(|a_xy| / (g - a_z)). Limiting a_xy to g tan(tilt) let
+   * a descent (a_z up to 0.8 g) with a lateral step ask for 74 deg and tumble the vehicle. */
+  limit_xy(&acc[0], &acc[1], st->ctl.tan_tilt * (FC_G - acc[2]));
   float f[3] = {mass * acc[0], mass * acc[1], mass * (acc[2] - FC_G)};
   float yaw = st->yaw_free ? fc_quat_yaw(&e->q) : (t->use_yaw ? t->yaw : st->hold_yaw);
   attitude_from_thrust(f, yaw, &st->q_sp);
