@@ -6,8 +6,14 @@ mission executor on the real firmware in the pybullet maze, through the FC's off
 interface, and landed on the goal zone. Every horizontal move goes through the planner
 (A* on the occupancy grid, string pulling, timed trajectory, 1 Hz replanning), and the grid
 is built while flying from the walls in the forward camera's field of view. Position and the
-map points come from ground truth ("mocap" and SITL landmarks) because VIO is not built yet;
-FDI and vision are not either: the output says so. The FC's telemetry is forwarded to a
+map points come from ground truth ("mocap" and SITL landmarks) because VIO does not close
+the loop yet, and vision is not built: the output says so. The FDI component (rotor-fault
+detection and emergency landing, companion/fdi) listens to the FC beside the executor on
+every flight; ``fault`` injects rotor faults (sitl.faults specs, e.g. ``motor=2,at=40``),
+and then the emergency path runs: detection, mission abort, motor-loss mode, the zone
+(the mission's landing zones, routed through the space the map has seen free; none
+reachable: where it is), descent, disarm. The FC's
+telemetry is forwarded to a
 ground-station UDP endpoint, so QGroundControl or MAVProxy can watch (at the demo's speed).
 Writes ``results/demo/<run>/``: summary.json, flight.png, groundtruth.csv.
 """
@@ -31,26 +37,38 @@ MISSION_FILE = Path(__file__).resolve().parent.parent / "missions" / "maze_surve
 
 
 def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.inf,
-        out_root: Path = Path("results/demo")) -> int:
-    """Fly the demo mission and print its summary; return an exit code."""
+        out_root: Path = Path("results/demo"), fault: str = "") -> int:
+    """Fly the demo mission and print its summary; return an exit code.
+
+    ``fault``: sitl.faults spec(s) to inject (rotor index 0-3, sim time in s); a bad spec
+    raises VegError before anything starts.
+    """
+    from companion.fdi.component import FdiComponent
+    from companion.fdi.emergency import LandingZone, navigator_planner
+    from companion.fdi.model import RotorModel
     from companion.link.framing import Codec, FrameScanner
     from companion.mission.client import upload_exchange
     from companion.mission.convert import mission_items, rally_items
     from companion.mission.executor import MissionExecutor
     from companion.mission.protocol import MissionServer
     from companion.mission.schema import load_mission
+    from sitl.faults import parse_faults
     from sitl.lockstep import Lockstep, LockstepConfig
     from sitl.session import GroundTruthWriter
+
+    faults = parse_faults(fault) if fault else []
 
     console = Console()
     console.rule("[bold]Veg demo — maze-survey mission, real firmware in SITL (stage: mocap)")
     console.print("Stubbed at this stage: VIO (ground-truth position and wall landmarks are "
-                  "fed instead), FDI and vision. Real: mission protocol, executor, mapping + "
-                  "planner, firmware.")
+                  "fed instead) and vision. Real: mission protocol, executor, mapping + "
+                  "planner, FDI + emergency landing, firmware.")
+    for f in faults:
+        console.print(f"  [yellow]fault to inject:[/] {f.describe()}")
     mission = load_mission(MISSION_FILE)
     run_dir = out_root / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     gcs_link = open_transport(gcs)
-    sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world="maze"))
+    sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world="maze", faults=faults))
     world = sim.vehicle.world
     forward = sim.fc_tx
 
@@ -94,7 +112,11 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     navigator = Navigator(grid, v_max_m_s=mission.speed_m_s)
     executor = MissionExecutor(server.store, mission.origin, mission.speed_m_s,
                                navigator=navigator)
-    flight = MappedFlight(sim, executor, navigator, seed)
+    fdi = FdiComponent(RotorModel.from_airframe(sim.af),
+                       zones=[LandingZone(z.name, z.n, z.e) for z in mission.landing_zones],
+                       planner=navigator_planner(navigator),
+                       on_fault=lambda rep: executor.abort(rep.describe()))
+    flight = MappedFlight(sim, executor, navigator, seed, fdi=fdi)
     ok = True
     outcome = None
     try:
@@ -105,8 +127,16 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         step(f"landing zones uploaded as rally points ({len(mission.landing_zones)})",
              upload_exchange(exchange, rally_items(mission), 2) == 0)
         outcome = flight.fly(180.0, lambda t, text: console.print(f"       t={t:5.1f} s  {text}"))
-        step("mission flown" + (f" (stopped: {outcome.reason})" if outcome.stopped_at_s else ""),
-             outcome.state == "done")
+        if faults:
+            step(f"fault detected and identified ({len(fdi.reports)} report(s))",
+                 _identified(faults, fdi.reports))
+            step(f"emergency landing on zone "
+                 f"{fdi.landing.choice.zone.name if fdi.landing else '(none)'}",
+                 fdi.landing is not None)
+        else:
+            step("no fault reported by FDI", not fdi.reports)
+            step("mission flown" + (f" (stopped: {outcome.reason})" if outcome.stopped_at_s
+                                    else ""), outcome.state == "done")
         step("touched down and disarmed", outcome.landed)
     except RuntimeError:
         ok = False
@@ -123,11 +153,23 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         else []
     dist = float(np.sum(np.linalg.norm(np.diff(pos[:, :2], axis=0), axis=1))) if len(pos) > 1 \
         else 0.0
-    zone = mission.landing_zones[0]
+    first = mission.landing_zones[0]
+    zone = (LandingZone(first.name, first.n, first.e) if fdi.landing is None
+            else fdi.landing.choice.zone)  # the FDI's choice, or "here" when none was reachable
+    fault_rows = [{"injected": f.describe(), "rotor": f.motor, "at_s": f.at_s} for f in faults]
+    for i, rep in enumerate(fdi.reports):
+        row = {"reported": rep.describe(), "rotor_reported": rep.motor,
+               "thrust_loss_est": None if math.isnan(rep.thrust_loss) else
+               round(rep.thrust_loss, 3), "t_s": round(fdi.report_times_s[i], 3)}
+        if i < len(fault_rows):
+            row["detection_s"] = round(row["t_s"] - fault_rows[i]["at_s"], 3)
+            fault_rows[i].update(row)
+        else:
+            fault_rows.append(row)  # reported without an injected fault: a false alarm
     end = sim.vehicle.state.pos_m
     summary = {
-        "stage": "mission protocol + executor + mapping/planner + real firmware in SITL; mocap "
-                 "and ground-truth landmarks instead of VIO (FDI, vision not yet built)",
+        "stage": "mission protocol + executor + mapping/planner + FDI + real firmware in SITL; "
+                 "mocap and ground-truth landmarks instead of VIO (vision not yet built)",
         "planner": {"replans": navigator.replans, "path_switches": navigator.switches,
                     "map_cells_known": int(grid.known().sum()),
                     "map_cells_occupied": int(grid.occupied().sum())},
@@ -140,9 +182,10 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         else None,
         "planned_deviation_max_m": round(float(np.max(dev_plan)), 3) if len(dev_plan)
         else None,
-        "landing_offset_m": round(float(math.hypot(end[0] - zone.n, end[1] - zone.e)), 3),
+        "landing_offset_m": round(math.hypot(end[0] - zone.north_m, end[1] - zone.east_m), 3),
         "hard_contacts": sim.vehicle.hard_contacts, "collisions": sim.vehicle.collisions,
-        "ate_m": None, "detections": None, "faults": [],
+        "ate_m": None, "detections": None, "faults": fault_rows,
+        "landing_zone": zone.name,
         "world": f"maze seed {seed}", "groundtruth": str(gt.path),
     }
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -158,13 +201,24 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
          f"{summary['planned_deviation_mean_m']} / {summary['planned_deviation_max_m']} m"],
         ["deviation from the waypoint lines (mean / max)",
          f"{summary['path_deviation_mean_m']} / {summary['path_deviation_max_m']} m"],
-        ["landing offset from the zone", f"{summary['landing_offset_m']} m"],
+        ["landing offset from the zone", f"{summary['landing_offset_m']} m ({zone.name})"],
+        ["faults (FDI)", "; ".join(
+            f"{r.get('injected', 'none injected')} -> "
+            + (f"{r['reported']} after {r['detection_s'] * 1e3:.0f} ms" if "detection_s" in r
+               else r.get("reported", "NOT detected")) for r in fault_rows) or "none"],
         ["hard contacts / collisions", f"{summary['hard_contacts']} / {summary['collisions']}"],
         ["planner: replans / path switches", f"{navigator.replans} / {navigator.switches}"],
         ["map: cells seen / occupied", f"{summary['planner']['map_cells_known']} / "
                                        f"{summary['planner']['map_cells_occupied']}"],
-        ["ATE, detections, faults", "not yet (VIO, vision, FDI are later issues)"],
+        ["ATE, detections", "not yet (VIO in the loop, vision: later issues)"],
         ["outputs", str(run_dir)],
     ], console)
     sim.vehicle.close()
     return 0 if ok else 1
+
+
+def _identified(faults, reports) -> bool:
+    """Was every injected rotor fault reported, rotor right, in order?"""
+    rotors = [f.motor for f in faults if f.kind == "motor"]
+    return len(reports) >= len(rotors) and all(
+        r.motor == m for r, m in zip(reports, rotors, strict=False))

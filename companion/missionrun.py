@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from companion.link.framing import Codec
-from companion.mapping.grid import GridSpec, OccupancyGrid
+from companion.mapping.grid import L_MAX, L_MIN, GridSpec, OccupancyGrid
 from companion.mapping.navigator import Navigator
 from companion.mission.executor import MissionExecutor
 
@@ -27,6 +27,17 @@ def world_grid(world) -> OccupancyGrid:
     """An empty grid over the world with a 0.5 m border."""
     return OccupancyGrid(GridSpec(origin_ne=(-0.5, -0.5),
                                   size_m=(world.size_m[0] + 1.0, world.size_m[1] + 1.0)))
+
+
+def surveyed_grid(world) -> OccupancyGrid:
+    """:func:`world_grid` filled with the world's true obstacles, everything else known free:
+    the map of a surveyed site (the emergency tests route on it without exploring first)."""
+    grid = world_grid(world)
+    truth = world.obstacles(grid.spec.cell_m)
+    r0, c0 = grid.cell(0.0, 0.0)
+    grid.logodds[:] = L_MIN
+    grid.logodds[r0:r0 + truth.shape[0], c0:c0 + truth.shape[1]][truth] = L_MAX
+    return grid
 
 
 @dataclass
@@ -47,8 +58,9 @@ class MappedFlight:
     """The executor + navigator + ground-truth map feed around a :class:`sitl.lockstep.Lockstep`."""
 
     def __init__(self, sim, executor: MissionExecutor, navigator: Navigator, seed: int,
-                 truth_map: bool = True) -> None:
+                 truth_map: bool = True, fdi=None) -> None:
         self.sim = sim
+        self.fdi = fdi  # companion.fdi.component.FdiComponent listening beside the executor
         self.world = sim.vehicle.world
         self.executor = executor
         self.navigator = navigator
@@ -74,7 +86,8 @@ class MappedFlight:
             on_event: Callable[[float, str], None] | None = None) -> FlightOutcome:
         """Start the executor and step until it is done (or stopped) and the FC disarmed.
 
-        A mission that stops (a goal the map made unreachable) is landed where it is.
+        A mission that stops (a goal the map made unreachable) is landed where it is; one the
+        FDI component aborts is the FDI's to land (its emergency route to a zone).
         """
         sim, ex = self.sim, self.executor
         events: list[tuple[float, str]] = []
@@ -92,10 +105,17 @@ class MappedFlight:
         commanded: list[tuple[float, float]] = []
         deadline = sim.t_s + timeout_s
         while sim.t_s < deadline:
-            for msg in ex.step(sim.t_s, sim.messages[seen:]):
+            inbox = sim.messages[seen:]
+            for msg in ex.step(sim.t_s, inbox):
                 sim.send(msg, self._codec)
                 if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED" and ex.state == "fly":
                     commanded.append((msg.x, msg.y))
+            if self.fdi is not None:
+                for msg in self.fdi.step(sim.t_s, inbox):
+                    sim.send(msg, self._codec)
+                    if msg.get_type() == "STATUSTEXT":
+                        text = msg.text
+                        event(text.decode(errors="replace") if isinstance(text, bytes) else text)
             seen = len(sim.messages)
             sim.step()
             if sim.t_s >= self._next_map_s:
@@ -107,7 +127,8 @@ class MappedFlight:
             if ex.state == "stopped" and not stopped_at:
                 stopped_at = sim.t_s  # the mission cannot go on: say why and land here
                 event(f"mission stopped: {ex.reason}")
-                sim.command(sim.mav.MAV_CMD_NAV_LAND)
+                if self.fdi is None or not self.fdi.reports:
+                    sim.command(sim.mav.MAV_CMD_NAV_LAND)
             if ex.state in ("done", "stopped") and not sim.fw.debug().armed:
                 break
         return FlightOutcome(ex.state, ex.reason, list(ex.reached), sim.t_s,

@@ -142,12 +142,13 @@ class PybulletVehicle:
         pb.stepSimulation(physicsClientId=c)
         self._steps += 1
         self._since_read += dt
+        # contacts every step: a spinning airframe's corner grazes a wall for 1-3 ms, which a
+        # check at the 200 Hz read missed (a wall strike went uncounted)
+        self._contacts(-self._vel[2])
         if self._steps % READ_EVERY == 0:
-            vz_before = -self._vel[2]
             self._read_state(self._since_read)
             self._since_read = 0.0
             self._update_drag()
-            self._contacts(vz_before)
 
     def _update_drag(self) -> None:
         m = pb.getMatrixFromQuaternion(self._orn)  # body FLU -> world ENU, row-major

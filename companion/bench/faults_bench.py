@@ -2,8 +2,11 @@
 threshold rule, emergency landing on a zone (paper Tables 8 and 13).
 
 Each trial is the real firmware in lockstep with the reference rigid body (motor lag,
-saturation, IMU noise, Dryden turbulence), flying one scenario (hover, straight line,
-turning; the maze scenario needs the VIO loop and is not flown yet). The FC's telemetry, as
+saturation, IMU noise, Dryden turbulence), flying one scenario: hover, straight line,
+turning, or the maze (pybullet, a seeded 6 x 6 maze with its three landing pads in dead
+ends: start cell to goal cell through the corridors, the emergency routed to a pad by the
+navigator's A*; walls count collisions). STAGE of the maze scenario: position from mocap
+and the map surveyed (the true maze), not VIO's (issue 6). The FC's telemetry, as
 it would reach the companion, feeds the detector under test; at its confirmation the bench
 does what the companion's emergency path does (companion/fdi/emergency.py): commands the FC
 into motor-loss mode (a loss estimated at >= 50 %; a smaller one keeps four-rotor
@@ -34,6 +37,9 @@ from companion.fdi.emergency import (
     EmergencyLanding,
     LandingZone,
     choose_zone,
+    navigator_planner,
+    stopping_point,
+    straight_route,
     thrust_to_weight,
 )
 from companion.fdi.model import RotorModel
@@ -42,7 +48,7 @@ from companion.missionrun import polyline_distances
 from sitl.lockstep import Lockstep, LockstepConfig
 
 ALT_M = 1.5
-SCENARIOS = ("hover", "line", "turn")
+SCENARIOS = ("hover", "line", "turn", "maze")
 DETECTORS = ("model", "threshold")
 ZONES = [LandingZone("A", 3.0, -2.0), LandingZone("B", -3.0, 3.0), LandingZone("C", 9.0, 3.0),
          LandingZone("D", 4.0, 5.0)]
@@ -54,7 +60,8 @@ LOSS_FOR_MOTOR_LOSS_MODE = 0.5
 
 
 def _nominal(scenario: str, t: float) -> tuple[np.ndarray, np.ndarray]:
-    """Nominal target (NED) and velocity of a scenario at ``t`` s after its start."""
+    """Nominal target (NED) and velocity of an open-ground scenario at ``t`` s after its
+    start (the maze's comes from the navigator: :class:`_MazeRoute`)."""
     if scenario == "hover":
         return np.array([0.0, 0.0, -ALT_M]), np.zeros(3)
     if scenario == "line":  # 12 m north at 1 m/s
@@ -68,6 +75,26 @@ def _nominal(scenario: str, t: float) -> tuple[np.ndarray, np.ndarray]:
         vel = np.array([math.cos(a), math.sin(a), 0.0])
         return pos, vel
     raise ValueError(scenario)
+
+
+class _MazeRoute:
+    """The maze scenario's nominal flight: start cell to goal cell through the corridors on
+    the surveyed map, timed by the navigator (0.8 m/s), which also routes the emergency."""
+
+    def __init__(self, world, t0_s: float, pos_ned: np.ndarray) -> None:
+        from companion.mapping.navigator import Navigator
+        from companion.missionrun import surveyed_grid
+
+        self.nav = Navigator(surveyed_grid(world), v_max_m_s=0.8, require_seen=False)
+        self.t0 = t0_s
+        if not self.nav.plan(t0_s, tuple(pos_ned), (*world.goal, -ALT_M)):
+            raise RuntimeError(f"maze seed {world.seed}: {self.nav.reason}")
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        sp = self.nav.setpoint(self.t0 + t)
+        if sp is None:
+            raise RuntimeError(f"maze route lost: {self.nav.reason}")
+        return np.array(sp[0]), np.array(sp[1])
 
 
 @dataclass
@@ -127,17 +154,39 @@ def trial(scenario: str, seed: int, detector: str) -> dict:
     rng = np.random.default_rng(1000 * SCENARIOS.index(scenario) + seed)
     motor = int(rng.integers(4))
     remaining = 0.0 if rng.random() < 0.6 else float(rng.uniform(0.3, 0.7))
-    wind = float(rng.uniform(1.0, 4.0))
-    t_fault = float(rng.uniform(2.0, 6.0))
-    cfg = LockstepConfig(seed=seed, wind_m_s=wind, wind_dir_rad=float(rng.uniform(0, 2 * math.pi)))
+    maze = scenario == "maze"
+    # outdoors 1-4 m/s wind with turbulence; in the maze's corridors a 0.3-1 m/s draught
+    wind = float(rng.uniform(0.3, 1.0) if maze else rng.uniform(1.0, 4.0))
+    t_fault = float(rng.uniform(3.0, 12.0) if maze else rng.uniform(2.0, 6.0))
+    cfg = LockstepConfig(seed=seed, wind_m_s=wind, wind_dir_rad=float(rng.uniform(0, 2 * math.pi)),
+                         **({"backend": "pybullet", "world": "maze"} if maze else {}))
     sim = Lockstep(cfg)
-    model = RotorModel.from_airframe(load_airframe(cfg.airframe))
+    try:
+        return _fly_trial(sim, scenario, seed, detector, motor, remaining, t_fault)
+    finally:
+        if maze:
+            sim.vehicle.close()
+
+
+def _fly_trial(sim: Lockstep, scenario: str, seed: int, detector: str, motor: int,
+               remaining: float, t_fault: float) -> dict:
+    model = RotorModel.from_airframe(load_airframe(sim.cfg.airframe))
     listen = _Listener(model, (detector,))
     sim.ticks_hook.append(listen)
     _take_off(sim)
     t0 = sim.t_s
+    if scenario == "maze":
+        world = sim.vehicle.world
+        route = _MazeRoute(world, t0, sim.vehicle.state.pos_m.copy())
+        nominal = route
+        zones = [LandingZone(p.name, *p.center) for p in world.pads]
+        planner = navigator_planner(route.nav)
+    else:
+        nominal = lambda t: _nominal(scenario, t)  # noqa: E731
+        zones, planner = ZONES, straight_route
     out = {"scenario": scenario, "seed": seed, "detector": detector, "motor": motor,
-           "thrust_left": remaining, "wind_m_s": wind, "t_fault_s": t_fault, "t0_abs_s": t0}
+           "thrust_left": remaining, "wind_m_s": sim.cfg.wind_m_s, "t_fault_s": t_fault,
+           "t0_abs_s": t0}
     injected = False
     emergency = None
     flown: list[np.ndarray] = []
@@ -150,8 +199,10 @@ def trial(scenario: str, seed: int, detector: str) -> dict:
         if listen.reports and emergency is None:
             _, t_det, rep = listen.reports[0]
             out.update(detected=1, detection_s=t_det - t0 - t_fault, identified=rep.motor,
-                       correct=int(rep.motor == motor), channel=rep.channel)
-            sim.run(0.1)  # the model detector refines its thrust-loss estimate meanwhile
+                       correct=int(rep.motor == motor), channel=rep.channel,
+                       loss_at_alarm=rep.thrust_loss)
+            if listen.model_fdi is not None:  # it refines its thrust-loss estimate first
+                sim.run_until(lambda: not listen.model_fdi.refining, 1.0)
             loss = (listen.model_fdi.loss[rep.motor] if listen.model_fdi is not None
                     else math.nan)
             out["loss_est"] = float(loss)
@@ -160,9 +211,10 @@ def trial(scenario: str, seed: int, detector: str) -> dict:
                 sim.command(sim.mav.VEG_CMD_DO_MOTOR_LOSS, rep.motor, 0)
             out["motor_loss_mode"] = int(ml_mode)
             twr = thrust_to_weight(model, rep.motor, 1.0 if ml_mode else loss)
-            pos = sim.vehicle.state.pos_m.copy()
-            choice = choose_zone(ZONES, pos, twr, EmergencyConfig())
-            emergency = EmergencyLanding(choice, pos, sim.t_s, twr)
+            pos, vel = sim.vehicle.state.pos_m.copy(), sim.vehicle.state.vel_m_s.copy()
+            cfg = EmergencyConfig()
+            choice = choose_zone(zones, stopping_point(pos, vel, cfg), twr, cfg, planner)
+            emergency = EmergencyLanding(choice, pos, sim.t_s, twr, cfg, vel)
             out["zone"] = choice.zone.name
             out["route_m"] = choice.route_m
             continue
@@ -172,7 +224,7 @@ def trial(scenario: str, seed: int, detector: str) -> dict:
             if sim.t_s - emergency.t0 < emergency.t_cruise_end:
                 flown.append(st.pos_m[:2].copy())
         else:
-            pos, vel = _nominal(scenario, t)
+            pos, vel = nominal(t)
         sim.goto(*map(float, pos), vel=tuple(map(float, vel)))
         for _ in range(5):
             sim.run(0.01)
@@ -200,9 +252,12 @@ def trial(scenario: str, seed: int, detector: str) -> dict:
             d = polyline_distances(np.array(flown), emergency.route)
             out["route_dev_mean_m"] = float(d.mean())
             out["route_dev_max_m"] = float(d.max())
+    out["collisions"] = int(sim.vehicle.collisions)
+    # reports after the first: a second fault that was never injected is a false alarm
+    out["later_reports"] = max(len(listen.reports) - 1, 0)
     out["recovered"] = int(out.get("correct", 0) == 1 and out["upright"] == 1
                            and out.get("touchdown_offset_m", math.inf) <= 0.3
-                           and out["touchdown_vz_m_s"] <= 1.0)
+                           and out["touchdown_vz_m_s"] <= 1.0 and out["collisions"] == 0)
     out["timeline"] = listen.timeline
     return out
 
@@ -277,13 +332,13 @@ def _plot_timeline(path: Path, tr: dict) -> None:
             a.axvline(tr["t_abs_detect_s"], color="g", ls="--", label="confirmed")
     ax[0].legend(fontsize=7)
     for i in range(4):
-        ax[1].plot(t, tl[:, 3 + i], label=f"motor {i + 1}")
+        ax[1].plot(t, tl[:, 3 + i], label=f"rotor {i}")
     ax[1].set_ylabel("command u")
     ax[1].legend(fontsize=7)
     ax[2].plot(t, -tl[:, 7])
     ax[2].set_ylabel("altitude m")
     ax[2].set_xlabel("time s")
-    fig.suptitle(f"{tr['scenario']} seed {tr['seed']}: rotor {tr['motor'] + 1} at "
+    fig.suptitle(f"{tr['scenario']} seed {tr['seed']}: rotor {tr['motor']} at "
                  f"{tr['thrust_left']:.0%} thrust")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
@@ -314,9 +369,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
                         **({"t_abs_detect_s": t_f + r["detection_s"]} if r["detected"] else {})})
                 r.pop("timeline")
                 rows.append(r)
-                print(f"{scenario:6s} {det:9s} seed {seed + k}: rotor {r['motor'] + 1} "
+                print(f"{scenario:6s} {det:9s} seed {seed + k}: rotor {r['motor']} "
                       f"{r['thrust_left']:.0%} left -> "
-                      + (f"detected {r['detection_s'] * 1e3:.0f} ms as {r['identified'] + 1} "
+                      + (f"detected {r['detection_s'] * 1e3:.0f} ms as {r['identified']} "
                          f"loss {r.get('loss_est', math.nan):.2f} "
                          f"offset {r.get('touchdown_offset_m', math.nan):.2f} m "
                          f"vz {r['touchdown_vz_m_s']:.2f} upright {r['upright']}"
@@ -360,6 +415,8 @@ def _summarise(rows: list[dict], fa: list[dict], n: int, fa_min: float) -> dict:
             m[pre + "touchdown_vz_m_s_max"] = max(vzs, default=math.nan)
             m[pre + "upright"] = sum(r["upright"] for r in rs)
             m[pre + "recovered"] = sum(r["recovered"] for r in rs)
+            m[pre + "collisions"] = sum(r["collisions"] for r in rs)
+            m[pre + "false_second_reports"] = sum(r["later_reports"] for r in rs)
             paper = PAPER_T8[scenario]
             table.append([scenario, det, f"{len(det_rs)}/{len(rs)}",
                           f"{m[pre + 'detection_s_mean'] * 1e3:.0f} ms "
@@ -369,14 +426,18 @@ def _summarise(rows: list[dict], fa: list[dict], n: int, fa_min: float) -> dict:
                           f"{m[pre + 'route_dev_mean_m']:.3f} / {m[pre + 'route_dev_max_m']:.2f}",
                           f"{m[pre + 'touchdown_offset_m_mean']:.3f}",
                           f"{m[pre + 'touchdown_vz_m_s_max']:.2f}",
-                          f"{m[pre + 'upright']}/{len(rs)}", f"{m[pre + 'recovered']}/{len(rs)}",
+                          f"{m[pre + 'upright']}/{len(rs)}", m[pre + "collisions"],
+                          f"{m[pre + 'recovered']}/{len(rs)}",
                           f"{paper[0]} s / {paper[1]} m / {paper[2]} m"])
-    print_table("veg bench faults: rotor faults in SITL (paper Table 8 beside; maze: not flown)",
+    print_table("veg bench faults: rotor faults in SITL (paper Table 8 beside; "
+                "maze: mocap + surveyed map)",
                 ["scenario", "FDI", "detected", "detection", "rotor right", "|loss err|",
-                 "route dev mean/max m", "offset m", "vz max m/s", "upright", "recovered",
+                 "route dev mean/max m", "offset m", "vz max m/s", "upright", "collisions",
+                 "recovered",
                  "paper det / dev / offset"], table)
     for det in DETECTORS:
         rs = [r for r in rows if r["detector"] == det]
+        m[f"{det}_false_second_reports"] = sum(r["later_reports"] for r in rs)
         m[f"{det}_recovered"] = sum(r["recovered"] for r in rs)
         m[f"{det}_trials"] = len(rs)
         m[f"{det}_false_alarms"] = sum(f[f"alarms_{det}"] for f in fa)
@@ -403,9 +464,11 @@ def _summarise(rows: list[dict], fa: list[dict], n: int, fa_min: float) -> dict:
                  ["route deviation (mean)", f"{_mean(allm, 'route_dev_mean_m'):.3f} m",
                   f"{_mean(allt, 'route_dev_mean_m'):.3f} m",
                   PAPER_T13["deviation"]],
-                 ["recovered (upright, <= 0.3 m, <= 1 m/s)",
+                 ["recovered (upright, <= 0.3 m, <= 1 m/s, no collision)",
                   f"{m['model_recovered']}/{m['model_trials']}",
                   f"{m['threshold_recovered']}/{m['threshold_trials']}", PAPER_T13["recovery"]],
                  [f"false alarms in {fa_min:g} min fault-free", m["model_false_alarms"],
-                  m["threshold_false_alarms"], "-"]])
+                  m["threshold_false_alarms"], "-"],
+                 ["false second faults after a real one", m["model_false_second_reports"],
+                  m["threshold_false_second_reports"], "-"]])
     return m

@@ -34,7 +34,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
     from companion import demo
 
-    return demo.run(seed=args.seed, gcs=args.gcs, speed=_parse_speed(args.speed))
+    return demo.run(seed=args.seed, gcs=args.gcs, speed=_parse_speed(args.speed),
+                    fault=args.fault)
 
 
 TRIAL_BENCHES = ("maze", "faults")
@@ -323,6 +324,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--speed", default="max", help="real-time factor or 'max' (default max)")
     p.add_argument("--gcs", default="udpout:127.0.0.1:14550",
                    help="ground-station endpoint (default udpout:127.0.0.1:14550)")
+    p.add_argument("--fault", default="",
+                   help="inject rotor faults, e.g. motor=2,at=40 (rotor 0-3, sim time s; "
+                        "thrust=K for a partial loss; ';' for several): the emergency path runs")
     p.set_defaults(func=_cmd_demo)
 
     p = sub.add_parser("bench", help="run a benchmark; writes results/bench/NAME.json")

@@ -13,7 +13,8 @@ VEG_FDI_STATUS at ``status_hz`` (and at once on a change of state). On a confirm
    route-then-descend profile streamed at 20 Hz until the FC disarms; without zones the FC
    descends where it is.
 
-A second fault is reported the same way even when it is not survivable.
+A second fault is reported the same way even when it is not survivable; it never moves the
+FC's motor-loss mode off the rotor it already gave up.
 """
 
 from __future__ import annotations
@@ -25,11 +26,13 @@ import numpy as np
 
 from companion.fdi.detector import ModelFdi, ModelFdiConfig
 from companion.fdi.emergency import (
+    HERE,
     EmergencyConfig,
     EmergencyLanding,
     LandingZone,
     RoutePlanner,
     choose_zone,
+    stopping_point,
     straight_route,
     thrust_to_weight,
 )
@@ -64,13 +67,16 @@ class FdiComponent:
         self.status_hz = status_hz
         self.motor_loss_from = motor_loss_from
         self.reports: list[FaultReport] = []
+        self.report_times_s: list[float] = []  # the component's clock at each confirmation
         self.landing: EmergencyLanding | None = None
         self._mav = dialect.load()
         self._next_status_s = 0.0
         self._last_state = FdiState.NOMINAL
         self._pending_cmd: tuple[int, float] | None = None  # motor, next send time
-        self._pending_plan: tuple[FaultReport, float] | None = None
+        self._ml_motor: int | None = None  # the rotor the FC's motor-loss mode gave up
+        self._pending_plan: FaultReport | None = None
         self._pos: np.ndarray | None = None
+        self._vel: np.ndarray | None = None
         self._next_target_s = 0.0
         self._want_offboard_s: float | None = None
 
@@ -84,14 +90,15 @@ class FdiComponent:
             kind = msg.get_type()
             if kind == "LOCAL_POSITION_NED":
                 self._pos = np.array([msg.x, msg.y, msg.z])
+                self._vel = np.array([msg.vx, msg.vy, msg.vz])
             elif kind == "COMMAND_ACK" and msg.command == self._mav.VEG_CMD_DO_MOTOR_LOSS:
                 self._pending_cmd = None
             for iv in self.collator.feed(msg):
                 new += self.detector.update(iv)
         for rep in new:
             out += self._on_fault(now_s, rep)
-        if self._pending_plan is not None and now_s >= self._pending_plan[1]:
-            out += self._plan(now_s, self._pending_plan[0])
+        if self._pending_plan is not None and not self.detector.refining:
+            out += self._plan(now_s, self._pending_plan)
         if self._pending_cmd is not None and now_s >= self._pending_cmd[1]:
             motor = self._pending_cmd[0]
             out.append(self._mav.MAVLink_command_long_message(
@@ -116,33 +123,39 @@ class FdiComponent:
 
     def _on_fault(self, now_s: float, rep: FaultReport) -> list[Any]:
         self.reports.append(rep)
+        self.report_times_s.append(now_s)
         if self.on_fault is not None:
             self.on_fault(rep)
         text = rep.describe() if len(self.reports) == 1 else f"second fault: {rep.describe()}"
         out = [self._mav.MAVLink_statustext_message(MAV_SEVERITY_CRITICAL,
                                                    text[:50].encode(), 0, 0)]
-        # the dynamics channel refines its loss estimate over the next intervals (0.1 s)
-        wait = 0.1 if rep.channel == "dynamics" else 0.0
-        self._pending_plan = (rep, now_s + wait)
+        self._pending_plan = rep  # planned once the detector has refined its loss estimate
         return out
 
     def _plan(self, now_s: float, rep: FaultReport) -> list[Any]:
         self._pending_plan = None
         loss = float(self.detector.loss[rep.motor]) if rep.channel == "dynamics" \
             else rep.thrust_loss
-        ml_mode = not (loss < self.motor_loss_from) or len(self.reports) > 1
-        if ml_mode:
+        first = len(self.reports) == 1
+        ml_mode = not (loss < self.motor_loss_from) or not first
+        # The FC's motor-loss mode gives up one rotor. A second fault is reported but never
+        # moves that mode to another rotor: three are then not enough whichever is dropped,
+        # and switching would cut a working one (a false second report did exactly that).
+        if ml_mode and (first or self._ml_motor is None):
             self._pending_cmd = (rep.motor, now_s)
+            self._ml_motor = rep.motor
         twr = thrust_to_weight(self.model, rep.motor, 1.0 if ml_mode else loss)
         out: list[Any] = []
-        if self.zones and self._pos is not None and len(self.reports) == 1:
-            choice = choose_zone(self.zones, self._pos, twr, self.emergency_cfg, self.planner)
-            self.landing = EmergencyLanding(choice, self._pos, now_s, twr, self.emergency_cfg)
+        if self.zones and self._pos is not None and first:
+            origin = stopping_point(self._pos, self._vel, self.emergency_cfg)
+            choice = choose_zone(self.zones, origin, twr, self.emergency_cfg, self.planner)
+            self.landing = EmergencyLanding(choice, self._pos, now_s, twr, self.emergency_cfg,
+                                            self._vel)
+            what = (f"landing at zone {choice.zone.name}, {choice.route_m:.1f} m"
+                    if choice.zone.name != HERE else "no zone reachable, landing here")
             out.append(self._mav.MAVLink_statustext_message(
-                MAV_SEVERITY_CRITICAL,
-                f"FDI: landing at zone {choice.zone.name}, {choice.route_m:.1f} m"[:50].encode(),
-                0, 0))
-        elif not self.zones and len(self.reports) == 1:
+                MAV_SEVERITY_CRITICAL, f"FDI: {loss:.0%} loss, {what}"[:50].encode(), 0, 0))
+        elif not self.zones and first:
             out.append(self._mav.MAVLink_statustext_message(
                 MAV_SEVERITY_CRITICAL, b"FDI: no landing zones, descending in place", 0, 0))
         if not ml_mode and self.landing is not None:

@@ -65,9 +65,16 @@ class ModelFdiConfig:
     esc_sigma_fraction: float = 0.03  # of w_max: ESC speed-report noise and lag-model error
     esc_shift_sigma: float = 4.0
     esc_h: float = 20.0
-    refine_intervals: int = 5  # after a confirmation: intervals that refine the loss estimate
+    # after a confirmation: intervals that refine the loss estimate (2: |error| 0.012 mean on
+    # the maze trials, 5: 0.017; a longer window takes in the tumble that follows the fault)
+    refine_intervals: int = 2
     fc_loop_s: float = 0.01  # the firmware holds each motor command this long (FC_LOOP_HZ)
     window: int = 25  # intervals kept for the thrust-loss estimate (0.5 s at 50 Hz)
+    # above this yaw rate the body spins (motor-loss mode, yaw let go): the yaw channel is
+    # then dominated by aerodynamic yaw damping and rotor drag at speed, not modelled (in a
+    # 3-rotor spin at 24 rad/s its residual drifted to -3.6 sigma and, unchecked, summed to a
+    # false second fault), so it is left out; roll, pitch and thrust still separate rotors
+    spin_gate_rad_s: float = 3.0
 
 
 class ModelFdi:
@@ -125,6 +132,9 @@ class ModelFdi:
         st.degraded_reason = "" if esc else "no ESC telemetry: rotor speeds from the lag model"
         if not self._active(iv):
             self._reset_tests()
+            if self._refine:  # landed or cut before the refinement ended: keep what it had
+                self._refine[1] = 0
+                self._refine_step(None, None, None)
             return []
         self.samples_tested += 1
         healthy = 1.0 - self.loss
@@ -142,6 +152,8 @@ class ModelFdi:
             d_thrust = 2 * m.kf * w1 * band * healthy
             sigma2 = sigma2 + (np.abs(m.effectiveness) @ d_thrust / m.wrench_divisor * dt) ** 2
         wgt = 1.0 / sigma2
+        if abs(rates[2]) > self.cfg.spin_gate_rad_s:
+            wgt[2] = 0.0
         g = m.signature(t_mean, dt)
         st.residuals = [float(v) for v in r / np.sqrt(sigma2)]
         if self._refine:
@@ -156,6 +168,12 @@ class ModelFdi:
             self.bias.predict()
             self.bias.update(raw.reshape(4, 1))
         return reports
+
+    @property
+    def refining(self) -> bool:
+        """Is the thrust loss of the rotor just confirmed still being refined (``loss`` is
+        final once this turns False, ``refine_intervals`` intervals after the alarm)?"""
+        return bool(self._refine)
 
     def _active(self, iv: Interval) -> bool:
         alt_ok = iv.altitude_m == iv.altitude_m and iv.altitude_m > self.cfg.min_altitude_m
@@ -235,11 +253,13 @@ class ModelFdi:
 
     def _refine_step(self, g, wgt, r) -> None:
         """Refine the thrust loss of the rotor just confirmed over the next intervals: the
-        confirming interval holds the fault only from its onset, so its estimate is low."""
+        confirming interval holds the fault only from its onset, so its estimate is low.
+        ``g`` None: no interval to add (the test stopped), finish with what there is."""
         motor = self._refine[0]
-        gi = g[:, motor]
-        self._refine[2] += float(gi @ (wgt * r))
-        self._refine[3] += float(gi @ (wgt * gi))
+        if g is not None:
+            gi = g[:, motor]
+            self._refine[2] += float(gi @ (wgt * r))
+            self._refine[3] += float(gi @ (wgt * gi))
         self._refine[1] -= 1
         if self._refine[1] <= 0:
             if self._refine[3] > 0:

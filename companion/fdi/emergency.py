@@ -13,7 +13,8 @@ Zone choice:
   when the thrust left can hold altitude with a margin and the route fits ``max_range_m``,
   or, when it cannot, when the descent at ``descent_speed`` reaches it before the ground.
 
-Profile: cruise along the route at altitude (reduced speed after a total loss), then
+Profile: brake the vehicle's own motion to its stopping point (where the route starts),
+cruise along the route at altitude (reduced speed after a total loss), then
 ``z(t) = z0 - v t`` over the zone (the paper's descent) at ``descent_speed_m_s``.
 """
 
@@ -31,6 +32,7 @@ from companion.fdi.model import RotorModel
 #: start (n, e), goal (n, e) -> route polyline (k, 2) including both ends, or None (blocked)
 RoutePlanner = Callable[[np.ndarray, np.ndarray], np.ndarray | None]
 POLICIES = ("reachable", "nearest")
+HERE = "here"  # the zone name when none can be reached: descend in place
 
 
 @dataclass(frozen=True)
@@ -53,6 +55,7 @@ class EmergencyConfig:
     max_range_m: float = 30.0
     hold_margin: float = 1.15  # thrust/weight needed to cruise at altitude
     accel_m_s2: float = 0.5  # ramp of the cruise speed
+    brake_m_s2: float = 1.0  # the first move: stop the vehicle's own motion, gently
 
 
 def thrust_to_weight(model: RotorModel, motor: int, loss: float) -> float:
@@ -71,6 +74,24 @@ def thrust_to_weight(model: RotorModel, motor: int, loss: float) -> float:
 def straight_route(start: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """The planner for open ground: a straight line."""
     return np.array([start, goal], dtype=float)
+
+
+#: centre-to-obstacle distance an emergency route keeps where it can: the airframe's corner
+#: reaches 0.23 m, and a three-rotor flight, spinning, strays up to ~0.2 m more from its route
+#: (``veg bench faults``: route deviation max); the navigator's 0.35 m let one graze a wall
+EMERGENCY_CLEARANCE_M = 0.5
+
+
+def navigator_planner(navigator, clearance_m: float = EMERGENCY_CLEARANCE_M) -> RoutePlanner:
+    """A :data:`RoutePlanner` on a :class:`companion.mapping.navigator.Navigator`'s map,
+    through space seen free only (a crippled vehicle must not discover a wall): the route
+    with ``clearance_m`` where the corridors allow it, else with the navigator's radius."""
+
+    def plan(start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
+        wide = navigator.route(start, goal, clearance_m, known_only=True)
+        return wide if wide is not None else navigator.route(start, goal, known_only=True)
+
+    return plan
 
 
 def _length(route: np.ndarray) -> float:
@@ -116,20 +137,43 @@ def choose_zone(zones: list[LandingZone], pos_ned: np.ndarray, twr: float,
     key = 3 if cfg.policy == "nearest" else 2
     ranked = sorted(options, key=lambda o: (not o[4] and cfg.policy != "nearest", o[key]))
     z, route, length, euclid, feasible = ranked[0]
-    if route is None:
-        route = straight_route(here, np.array([z.north_m, z.east_m]))
-    return ZoneChoice(z, route, length, euclid, feasible,
-                      [(o[0].name, o[key]) for o in ranked])
+    ranking = [(o[0].name, o[key]) for o in ranked]
+    if route is None:  # no zone can be reached: land where the vehicle is
+        return ZoneChoice(LandingZone(HERE, *here), np.array([here, here]), 0.0, 0.0, False,
+                          ranking)
+    return ZoneChoice(z, route, length, euclid, feasible, ranking)
+
+
+def stopping_point(pos_ned: np.ndarray, vel_ned: np.ndarray | None,
+                   cfg: EmergencyConfig) -> np.ndarray:
+    """Where the vehicle comes to rest braking at ``cfg.brake_m_s2`` along its horizontal
+    motion (NED, altitude kept): plan the emergency route from here. A target stepped back to
+    the detection point made a three-rotor vehicle at 1 m/s overshoot by up to 1 m."""
+    p = np.asarray(pos_ned, dtype=float).copy()
+    if vel_ned is not None:
+        v = np.asarray(vel_ned, dtype=float)[:2]
+        p[:2] += v * float(np.linalg.norm(v)) / (2 * cfg.brake_m_s2)
+    return p
 
 
 class EmergencyLanding:
-    """Route-then-descend profile to the chosen zone (see the module docstring)."""
+    """Brake, route, descend to the chosen zone (see the module docstring).
+
+    ``start_vel_ned``: the vehicle's velocity at ``t0_s``; the profile first brakes along it
+    at ``brake_m_s2`` to :func:`stopping_point`, where ``choice.route`` must begin.
+    """
 
     def __init__(self, choice: ZoneChoice, start_ned: np.ndarray, t0_s: float, twr: float,
-                 cfg: EmergencyConfig | None = None) -> None:
+                 cfg: EmergencyConfig | None = None,
+                 start_vel_ned: np.ndarray | None = None) -> None:
         self.cfg = cfg or EmergencyConfig()
         self.choice = choice
         self.route = choice.route
+        self.brake_from = np.asarray(start_ned, dtype=float)[:2].copy()
+        v0 = np.zeros(2) if start_vel_ned is None else np.asarray(start_vel_ned, float)[:2]
+        self.brake_speed = float(np.linalg.norm(v0))
+        self.brake_dir = v0 / self.brake_speed if self.brake_speed > 1e-3 else np.zeros(2)
+        self.t_brake = self.brake_speed / self.cfg.brake_m_s2 if self.brake_speed > 1e-3 else 0.0
         self.seg = np.linalg.norm(np.diff(self.route, axis=0), axis=1)
         self.total_m = float(self.seg.sum())
         self.z0 = float(start_ned[2])
@@ -144,11 +188,14 @@ class EmergencyLanding:
             self.t_ramp = math.sqrt(self.total_m / a)
             self.speed = a * self.t_ramp
             d_ramp = self.total_m / 2
-        self.t_cruise_end = 2 * self.t_ramp + (self.total_m - 2 * d_ramp) / self.speed
+        cruise_m = self.total_m - 2 * d_ramp
+        self.t_cruise_end = (self.t_brake + 2 * self.t_ramp
+                             + (cruise_m / self.speed if cruise_m > 0 else 0.0))
 
     def _along(self, t: float) -> tuple[float, float]:
-        """Distance along the route and speed at ``t`` s since the start."""
-        a, v, tr, te = self.cfg.accel_m_s2, self.speed, self.t_ramp, self.t_cruise_end
+        """Distance along the route and speed at ``t`` s since the end of braking."""
+        a, v, tr = self.cfg.accel_m_s2, self.speed, self.t_ramp
+        te = self.t_cruise_end - self.t_brake
         if t <= 0:
             return 0.0, 0.0
         if t < tr:
@@ -164,7 +211,12 @@ class EmergencyLanding:
     def target(self, now_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Position target (NED) and velocity feed-forward at ``now_s``."""
         t = now_s - self.t0
-        d, v = self._along(t)
+        if t < self.t_brake:  # constant deceleration along the motion at t0
+            a = self.cfg.brake_m_s2
+            p = self.brake_from + self.brake_dir * (self.brake_speed * t - 0.5 * a * t * t)
+            vel = self.brake_dir * (self.brake_speed - a * t)
+            return np.array([p[0], p[1], self.z0]), np.array([vel[0], vel[1], 0.0])
+        d, v = self._along(t - self.t_brake)
         cum = np.concatenate([[0.0], np.cumsum(self.seg)])
         i = int(np.clip(np.searchsorted(cum, d, side="right") - 1, 0, len(self.seg) - 1))
         frac = (d - cum[i]) / self.seg[i] if self.seg[i] > 0 else 0.0

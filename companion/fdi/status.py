@@ -36,9 +36,10 @@ class FaultReport:
     detection_delay_s: float  # first suspect sample -> confirmation
 
     def describe(self) -> str:
-        """One line for a log or a STATUSTEXT (<= 50 characters)."""
+        """One line for a log or a STATUSTEXT (<= 50 characters). Rotors are numbered 0-3 as
+        everywhere in Veg (the mixer's order; PX4's motors 1-4)."""
         loss = "" if math.isnan(self.thrust_loss) else f" {self.thrust_loss:.0%} loss"
-        return f"FDI: motor {self.motor + 1} fault{loss} ({self.channel})"[:50]
+        return f"FDI: rotor {self.motor} fault{loss} ({self.channel})"[:50]
 
 
 @dataclass

@@ -148,6 +148,26 @@ class Navigator:
             pts = np.vstack([start_ne, pts])
         return pts, "", (0.0 if exit_ne == tuple(start_ne) else math.dist(start_ne, exit_ne))
 
+    def route(self, start_ne: np.ndarray, goal_ne: np.ndarray,
+              clearance_m: float | None = None, known_only: bool = False
+              ) -> np.ndarray | None:
+        """Collision-free polyline (k, 2) from ``start_ne`` to ``goal_ne`` on the current map,
+        keeping ``clearance_m`` (default: the navigator's radius) from obstacles and, with
+        ``known_only``, through cells seen free only (no optimism about unknown space); None
+        when there is none (a :data:`companion.fdi.emergency.RoutePlanner`)."""
+        start, goal = tuple(map(float, start_ne)), tuple(map(float, goal_ne))
+        radius = self.radius_m if clearance_m is None else clearance_m
+        if radius == self.radius_m and not known_only:
+            return self._plan_xy(start, goal)[0]
+        kept = self.radius_m, self._blocked, self._map_version
+        self.radius_m = radius
+        self._blocked = self.grid.blocked(radius, unknown_is_free=not known_only)
+        self._map_version = self.map_version
+        try:
+            return self._plan_xy(start, goal)[0]
+        finally:
+            self.radius_m, self._blocked, self._map_version = kept
+
     def reachable(self, start_ne: tuple[float, float], goal_ne: tuple[float, float]
                   ) -> str | None:
         """Why ``goal_ne`` cannot be reached from ``start_ne`` (None when it can)."""

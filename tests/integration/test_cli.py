@@ -13,9 +13,10 @@ import pytest
 VEG = [sys.executable, "-m", "companion.cli.main"]
 
 
-def veg(*args: str, timeout: float = 120, env=None) -> subprocess.CompletedProcess:
+def veg(*args: str, timeout: float = 120, env=None, cwd=None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [*VEG, *args], capture_output=True, text=True, timeout=timeout, env=env, check=False
+        [*VEG, *args], capture_output=True, text=True, timeout=timeout, env=env, check=False,
+        cwd=cwd,
     )
 
 
@@ -147,12 +148,13 @@ def test_bench_maze_flies_seeded_mazes_through_the_planner(tmp_path):
 def test_bench_faults_quick_compares_both_detectors(tmp_path):
     r, m = _bench(tmp_path, "faults", "--quick")
     assert m["trials_per_scenario"] == 2 and m["false_alarm_minutes"] == 1.0
-    for scenario in ("hover", "line", "turn"):  # generous: the full run finds 30/30 < 0.1 s
+    for scenario in ("hover", "line", "turn", "maze"):  # generous: the full run is < 0.1 s
         assert m[f"{scenario}_model_identified_correct"] == 2
         assert m[f"{scenario}_model_detection_s_max"] < 0.2
+    assert m["maze_model_collisions"] == 0
     assert m["model_false_alarms"] == 0
     assert "paper Table 8" in r.stdout and "paper Table 13" in r.stdout
-    assert len(list((tmp_path / "bench" / "faults").glob("timeline_*.png"))) == 3
+    assert len(list((tmp_path / "bench" / "faults").glob("timeline_*.png"))) == 4
 
 
 @pytest.mark.slow
@@ -175,7 +177,29 @@ def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
     doc = json.loads(summary.read_text())
     assert doc["ok"] and doc["distance_m"] > 2.0 and doc["planned_deviation_max_m"] < 0.3
     assert doc["collisions"] == 0 and doc["planner"]["replans"] > 0
+    assert doc["faults"] == []  # the FDI listened to the whole mission: no false alarm
     assert (summary.parent / "flight.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+@pytest.mark.sitl
+def test_demo_with_a_rotor_fault_runs_the_emergency_path(tmp_path):
+    r = veg("demo", "--fault", "motor=3,at=26", "--gcs", "udpout:127.0.0.1:9", cwd=tmp_path,
+            timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "fault detected and identified" in r.stdout
+    (summary,) = (tmp_path / "results" / "demo").glob("*/summary.json")
+    doc = json.loads(summary.read_text())
+    (fault,) = doc["faults"]  # exactly the injected one: no second, false, report
+    assert fault["rotor_reported"] == 3 and fault["detection_s"] <= 0.1
+    assert doc["landing_zone"] == "goal" and doc["landing_offset_m"] <= 0.3
+    assert doc["collisions"] == 0
+
+
+def test_demo_bad_fault_spec_is_exit_2():
+    r = veg("demo", "--fault", "motor=7,at=1")
+    assert r.returncode == 2 and "motor must be 0, 1, 2 or 3" in r.stderr
+    assert "Traceback" not in r.stderr
 
 
 def test_mission_validate_export_import(tmp_path):

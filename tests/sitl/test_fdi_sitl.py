@@ -100,10 +100,93 @@ def test_fdi_component_reports_commands_and_lands_on_the_zone():
     kinds = [m.get_type() for m in sent]
     texts = [m.text for m in sent if m.get_type() == "STATUSTEXT"]
     assert [r.motor for r in comp.reports] == [0] and len(aborted) == 1
-    assert texts[0].startswith("FDI: motor 1 fault") and "zone pad" in texts[1]
+    assert texts[0].startswith("FDI: rotor 0 fault")
+    assert "zone pad" in texts[1] and "% loss" in texts[1]
     assert "VEG_FDI_STATUS" in kinds and "SET_POSITION_TARGET_LOCAL_NED" in kinds
     assert any(m.get_type() == "COMMAND_LONG" and m.command == sim.mav.VEG_CMD_DO_MOTOR_LOSS
                and m.param1 == 0 for m in sent)
     assert not sim.fw.debug().armed  # landed and disarmed (the FC leaves MOTOR_LOSS then)
     p = sim.vehicle.state.pos_m
     assert np.hypot(p[0] - 2.0, p[1] + 1.0) <= 0.3
+
+
+def _flight_with_faults(sim: Lockstep, comp, faults: list[tuple], seconds: float) -> dict:
+    """Step ``comp`` at 50 Hz; inject each (predicate, rotor, thrust left) when its predicate
+    on the sim first holds; stop at disarm. Returns touchdown speed and tilt."""
+    seen, pending, out = len(sim.messages), list(faults), {"vz": np.nan, "sent": []}
+    for _ in range(int(seconds * 50)):
+        sim.run(0.02)
+        st = sim.vehicle.state
+        if pending and pending[0][0](sim):
+            _, rotor, left = pending.pop(0)
+            sim.vehicle.rotors.faults.thrust_scale[rotor] = left
+            out.setdefault("t_faults", []).append(sim.t_s)
+        if st.pos_m[2] < -0.05:
+            out["vz"] = float(st.vel_m_s[2])
+        inbox = sim.messages[seen:]
+        seen = len(sim.messages)
+        for msg in comp.step(sim.t_s, inbox):
+            out["sent"].append(msg)
+            sim.send(msg)
+        if out.get("t_faults") and not sim.fw.debug().armed:
+            break
+    sim.run(1.0)
+    out["tilt_deg"] = faults_bench._tilt_deg(sim.vehicle.state.q)
+    out["armed"] = sim.fw.debug().armed
+    return out
+
+
+def _component(sim: Lockstep):
+    from companion.fdi.component import FdiComponent
+    from companion.fdi.emergency import LandingZone
+
+    return FdiComponent(faults_bench.RotorModel.from_airframe(sim.af),
+                        zones=[LandingZone("pad", 1.0, 0.5)])
+
+
+def _climbing_through(alt_m: float):
+    return lambda sim: -sim.vehicle.state.pos_m[2] > alt_m and sim.vehicle.state.vel_m_s[2] < 0
+
+
+def _descending_through(alt_m: float):
+    return lambda sim: -sim.vehicle.state.pos_m[2] < alt_m and sim.vehicle.state.vel_m_s[2] > 0
+
+
+def test_a_rotor_lost_during_take_off_is_found_and_landed_upright():
+    sim = Lockstep(LockstepConfig(seed=21, wind_m_s=1.0))
+    assert sim.wait_healthy(5.0)
+    sim.arm()
+    sim.command(sim.mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), 0, 0, 1.5)
+    comp = _component(sim)
+    out = _flight_with_faults(sim, comp, [(_climbing_through(0.7), 2, 0.0)], 30.0)
+    assert [r.motor for r in comp.reports] == [2]
+    assert comp.report_times_s[0] - out["t_faults"][0] <= 0.1
+    assert not out["armed"] and out["tilt_deg"] < 30 and out["vz"] <= 1.0
+
+
+def test_a_rotor_lost_during_landing_is_found_and_landed_upright():
+    sim = Lockstep(LockstepConfig(seed=22, wind_m_s=1.0))
+    faults_bench._take_off(sim)
+    sim.stream_target(0.0, 0.0, -1.5, 2.0)
+    sim.command(sim.mav.MAV_CMD_NAV_LAND)
+    comp = _component(sim)
+    out = _flight_with_faults(sim, comp, [(_descending_through(0.8), 1, 0.0)], 30.0)
+    assert [r.motor for r in comp.reports] == [1]
+    assert comp.report_times_s[0] - out["t_faults"][0] <= 0.1
+    assert not out["armed"] and out["tilt_deg"] < 30 and out["vz"] <= 1.0
+
+
+def test_a_second_fault_is_reported_even_when_not_survivable():
+    sim = Lockstep(LockstepConfig(seed=23, wind_m_s=1.0))
+    faults_bench._take_off(sim)
+    sim.stream_target(0.0, 0.0, -2.5, 3.0)  # high, so that the second loss is seen falling
+    comp = _component(sim)
+    t0 = sim.t_s
+    out = _flight_with_faults(sim, comp, [(lambda s: s.t_s > t0 + 0.5, 0, 0.0),
+                                          (lambda s: s.t_s > t0 + 2.5, 3, 0.5)], 20.0)
+    assert [r.motor for r in comp.reports] == [0, 3]
+    texts = [m.text for m in out["sent"] if m.get_type() == "STATUSTEXT"]
+    assert any(t.startswith("second fault: FDI: rotor 3") for t in texts), texts
+    losses = [m for m in out["sent"] if m.get_type() == "COMMAND_LONG"
+              and m.command == sim.mav.VEG_CMD_DO_MOTOR_LOSS]
+    assert losses and all(m.param1 == 0 for m in losses)  # the FC keeps rotor 0 given up

@@ -13,10 +13,13 @@ from companion.errors import VegError
 from companion.fdi.baseline import ThresholdFdi
 from companion.fdi.detector import ModelFdi
 from companion.fdi.emergency import (
+    EMERGENCY_CLEARANCE_M,
+    HERE,
     EmergencyConfig,
     EmergencyLanding,
     LandingZone,
     choose_zone,
+    navigator_planner,
     thrust_to_weight,
 )
 from companion.fdi.model import RPM_TO_RAD_S, RotorModel
@@ -182,3 +185,38 @@ def test_emergency_profile_cruises_then_descends_on_the_zone():
     end, vend = em.target(10.0 + em.t_cruise_end + 1.0)
     assert np.allclose(end[:2], [3.0, 4.0]) and end[2] == pytest.approx(-1.0)
     assert vend[2] == pytest.approx(0.5)
+
+
+def test_no_reachable_zone_means_landing_where_the_vehicle_is():
+    pos = np.array([1.0, 2.0, -1.2])
+    choice = choose_zone([LandingZone("behind walls", 5.0, 5.0)], pos, 1.3, EmergencyConfig(),
+                         lambda start, goal: None)
+    assert choice.zone.name == HERE and not choice.feasible
+    assert (choice.zone.north_m, choice.zone.east_m) == (1.0, 2.0)
+    landing = EmergencyLanding(choice, pos, 10.0, 1.3)
+    assert landing.t_cruise_end == 0.0  # no cruise: straight down at the descent speed
+    p, v = landing.target(12.0)
+    assert p[:2].tolist() == [1.0, 2.0] and p[2] == pytest.approx(-0.2) and v[2] == 0.5
+
+
+def test_emergency_routes_keep_clear_of_walls_and_out_of_unseen_space():
+    from companion.mapping.grid import GridSpec, OccupancyGrid
+    from companion.mapping.navigator import Navigator
+
+    grid = OccupancyGrid(GridSpec(origin_ne=(0.0, 0.0), size_m=(6.0, 6.0)))
+    grid.logodds[:, :45] = -1.0  # seen free up to 4.5 m east, never seen beyond
+    grid.logodds[29:31, 0:20] = 3.0  # a wall from the west edge to 2 m east at n = 3 m
+    nav = Navigator(grid, require_seen=False)
+    start, goal = np.array([1.0, 1.0]), np.array([5.0, 1.0])
+    plan = navigator_planner(nav)
+    wide, normal = plan(start, goal), nav.route(start, goal)
+    assert wide is not None and normal is not None
+    assert nav.blocked().sum() == grid.blocked(nav.radius_m).sum()  # its cache is restored
+
+    def clearance(route):  # least distance from the route's vertices to the wall's end
+        return min(math.hypot(n - 3.0, e - 2.0) for n, e in route)
+
+    assert clearance(wide) >= EMERGENCY_CLEARANCE_M - 0.1 > clearance(normal)
+    # a zone in space nobody has seen is no emergency target, even on an open map
+    assert nav.route(start, np.array([1.0, 5.5])) is not None
+    assert plan(start, np.array([1.0, 5.5])) is None
