@@ -97,6 +97,13 @@ def write_result(
     return path
 
 
+def _console() -> Console:
+    """A terminal's own width; 160 columns into a file or pipe (a log), where rich would
+    otherwise squeeze wide tables into 80 and cut every cell."""
+    c = Console()
+    return c if c.is_terminal else Console(width=160)
+
+
 def print_table(
     title: str, columns: list[str], rows: list[list[Any]], console: Console | None = None
 ) -> None:
@@ -106,7 +113,7 @@ def print_table(
         table.add_column(col, justify="right" if col != columns[0] else "left")
     for row in rows:
         table.add_row(*[_fmt(v) for v in row])
-    (console or Console()).print(table)
+    (console or _console()).print(table)
 
 
 def _fmt(v: Any) -> str:
@@ -119,6 +126,6 @@ def _fmt(v: Any) -> str:
 
 def print_provenance(seed: int, path: Path, console: Console | None = None) -> None:
     """Print the machine, seed, commit and results path under a benchmark table."""
-    c = console or Console()
+    c = console or _console()
     c.print(f"machine: {machine_description()}")
     c.print(f"seed: {seed}   commit: {git_commit()}   results: {path}")

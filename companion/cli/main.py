@@ -307,6 +307,52 @@ def _cmd_mission(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_faces(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from companion.bench.results import print_table
+    from companion.vision.facedb import FaceDB, crops_from_folder, evaluate
+    from companion.vision.faces import FaceAligner
+
+    if args.action == "eval":
+        r = evaluate(Path(args.dir), args.enroll, args.unknown, args.splits, args.seed)
+        print_table(f"veg faces eval: {args.dir} ({r['people']} people, {r['images']} images, "
+                    f"{r['splits']} splits, {r['enroll_per_person']} enrolled per person, "
+                    f"{r['unknown_people']} left out)", ["metric", "value"], [
+                        ["faces detected (Haar)", f"{r['faces_detected']}/{r['images']}"],
+                        ["accuracy (enrolled people, rejection = wrong)",
+                         f"{r['accuracy_mean']:.3f} +- {r['accuracy_std']:.3f}"],
+                        ["closed-set accuracy (nearest person)",
+                         f"{r['closed_set_accuracy_mean']:.3f}"],
+                        ["false-positive rate (people not enrolled)",
+                         f"{r['false_positive_rate_mean']:.3f} +- "
+                         f"{r['false_positive_rate_std']:.3f}"],
+                        ["ms per face (detect + crop / identify)",
+                         f"{r['ms_per_face']:.2f} ({r['align_ms_per_face']:.2f} / "
+                         f"{r['identify_ms_per_face']:.3f})"]])
+        return 0
+    db = FaceDB(Path(args.db))
+    if args.action == "enroll":
+        crops, missed = crops_from_folder(Path(args.dir), FaceAligner())
+        db.add(args.name, crops)
+        db.model()  # refuses (clear error) before anything is written if it cannot fit
+        db.save()
+        print(f"enrolled {len(crops)} faces of {args.name} into {db.path}"
+              + (f"; no face found in {len(missed)}: " + ", ".join(p.name for p in missed)
+                 if missed else ""))
+    elif args.action == "list":
+        counts = db.counts()
+        if not counts:
+            print(f"nobody enrolled in {db.path}")
+        for name, n in counts.items():
+            print(f"{name}\t{n} faces")
+    elif args.action == "remove":
+        n = db.remove(args.name)
+        db.save()
+        print(f"removed {args.name} ({n} faces) from {db.path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every working verb."""
     from companion import bench
@@ -415,6 +461,30 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("file")
     q.add_argument("--to", required=True, help="connection, e.g. udpout:127.0.0.1:14540")
     q.set_defaults(func=_cmd_mission)
+
+    from companion.vision.facedb import DEFAULT_DB
+
+    p = sub.add_parser("faces", help="face recognition: enroll, list, remove people; evaluate")
+    fsub = p.add_subparsers(dest="action", metavar="ACTION")
+    fsub.required = True
+    q = fsub.add_parser("enroll", help="add a person from a folder of their images")
+    q.add_argument("name")
+    q.add_argument("dir")
+    q2 = fsub.add_parser("list", help="the people enrolled")
+    q3 = fsub.add_parser("remove", help="remove a person")
+    q3.add_argument("name")
+    for q_ in (q, q2, q3):
+        q_.add_argument("--db", default=str(DEFAULT_DB),
+                        help=f"face database file (default {DEFAULT_DB}; env VEG_FACES_DB)")
+        q_.set_defaults(func=_cmd_faces)
+    q = fsub.add_parser("eval", help="accuracy, false positives and ms/face on a folder of "
+                                     "people (one sub-folder each, e.g. the ORL faces)")
+    q.add_argument("dir")
+    q.add_argument("--enroll", type=int, default=5, help="images enrolled per person (5)")
+    q.add_argument("--unknown", type=int, default=10, help="people left out of enrolment (10)")
+    q.add_argument("--splits", type=int, default=10, help="random splits (10)")
+    q.add_argument("--seed", type=int, default=0, help="split seed (0)")
+    q.set_defaults(func=_cmd_faces)
 
     p = sub.add_parser("link", help="MAVLink link tools")
     lsub = p.add_subparsers(dest="action", metavar="ACTION")

@@ -1,0 +1,110 @@
+"""Face recognition: Haar on real images, eigenfaces + Mahalanobis on the ORL faces (when the
+shared evaluation data is present), the enrolled-faces store."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from companion.errors import VegError
+from companion.vision.data import shared_data
+from companion.vision.facedb import FORMAT_VERSION, FaceDB, crops_from_folder
+from companion.vision.faces import CROP_PX, FaceAligner, FaceModel, image_files, read_gray
+
+ORL = shared_data() / "faces" / "orl_faces"
+needs_orl = pytest.mark.skipif(not ORL.is_dir(), reason=f"ORL faces absent: {ORL}")
+
+
+def test_haar_finds_the_astronauts_face_and_none_in_the_cameraman_scene():
+    import cv2
+    import skimage.data
+
+    aligner = FaceAligner()
+    bgr = cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2BGR)
+    boxes = [b for b, _ in aligner.faces(bgr)]
+    # Eileen Collins' face: around x 280-410, y 120-250 in the 512 x 512 image
+    assert any(250 < x + w / 2 < 380 and 150 < y + h / 2 < 230 and w > 80 for x, y, w, h in boxes)
+    crop = aligner.faces(bgr)[0][1]
+    assert crop.shape == (CROP_PX, CROP_PX) and crop.dtype == np.uint8
+    # the cameraman is seen from the side, behind his camera: no frontal face
+    assert aligner.faces(skimage.data.camera()) == []
+
+
+def test_bad_images_get_clear_errors(tmp_path):
+    aligner = FaceAligner()
+    with pytest.raises(VegError, match="empty image"):
+        aligner.faces(np.zeros((0, 0), dtype=np.uint8))
+    with pytest.raises(VegError, match="dtype float64"):
+        aligner.faces(np.zeros((64, 64)))
+    bad = tmp_path / "broken.png"
+    bad.write_bytes(b"not a png")
+    with pytest.raises(VegError, match="cannot read an image"):
+        read_gray(bad)
+
+
+def _orl(people, per_person):
+    aligner = FaceAligner()
+    crops, labels = [], []
+    for i, p in enumerate(people):
+        for f in image_files(ORL / p)[:per_person]:
+            (_, c), *_ = aligner.faces(read_gray(f))
+            crops.append(c)
+            labels.append(i)
+    return np.array(crops), np.array(labels)
+
+
+@needs_orl
+def test_eigenfaces_recognise_enrolled_people_and_reject_most_strangers():
+    known = [f"s{i}" for i in range(1, 11)]
+    x, y = _orl(known, 10)
+    enrol = np.arange(len(y)) % 10 < 5  # images 1-5 enrolled, 6-10 tested
+    model = FaceModel.fit(x[enrol], y[enrol], known)
+    answers = model.identify(x[~enrol])
+    right = sum(who == known[c] for (who, _), c in zip(answers, y[~enrol], strict=True))
+    assert right / len(answers) >= 0.5  # generous: veg faces eval measures it (open set)
+    d2 = model._d2(model.project(x[~enrol]), model.class_means)
+    assert np.mean(d2.argmin(axis=1) == y[~enrol]) >= 0.9  # nearest person
+    strangers, _ = _orl([f"s{i}" for i in range(21, 26)], 10)
+    accepted = sum(who is not None for who, _ in model.identify(strangers))
+    assert accepted / len(strangers) <= 0.2
+
+
+def test_too_few_faces_are_refused():
+    crops = np.zeros((2, CROP_PX, CROP_PX), dtype=np.uint8)
+    with pytest.raises(VegError, match="too few"):
+        FaceModel.fit(crops, np.array([0, 1]), ["a", "b"])
+
+
+def test_the_store_round_trips_and_refuses_other_versions(tmp_path):
+    rng = np.random.default_rng(0)
+    db = FaceDB(tmp_path / "faces.npz")
+    db.add("ann", rng.integers(0, 255, (3, CROP_PX, CROP_PX), dtype=np.uint8))
+    db.add("bob", rng.integers(0, 255, (2, CROP_PX, CROP_PX), dtype=np.uint8))
+    db.save()
+    assert list(tmp_path.iterdir()) == [tmp_path / "faces.npz"]  # no temporary left over
+    again = FaceDB(tmp_path / "faces.npz")
+    assert again.counts() == {"ann": 3, "bob": 2}
+    assert again.remove("ann") == 3 and again.counts() == {"bob": 2}
+    assert set(again.labels.tolist()) == {0}
+    with pytest.raises(VegError, match="'zoe' is not enrolled"):
+        again.remove("zoe")
+    np.savez(tmp_path / "old.npz", format_version=FORMAT_VERSION + 1, names="[]",
+             crops=np.zeros((0, CROP_PX, CROP_PX), np.uint8), labels=np.zeros(0, np.int32))
+    with pytest.raises(VegError, match=f"format version {FORMAT_VERSION + 1}"):
+        FaceDB(tmp_path / "old.npz")
+    (tmp_path / "junk.npz").write_bytes(b"junk")
+    with pytest.raises(VegError, match="not a Veg face database"):
+        FaceDB(tmp_path / "junk.npz")
+
+
+@needs_orl
+def test_enrolling_a_folder_reports_images_without_a_face(tmp_path):
+    import cv2
+
+    folder = tmp_path / "ann"
+    folder.mkdir()
+    for f in image_files(ORL / "s3")[:3]:
+        cv2.imwrite(str(folder / (f.stem + ".png")), read_gray(f))
+    cv2.imwrite(str(folder / "wall.png"), np.full((112, 92), 128, np.uint8))
+    crops, missed = crops_from_folder(folder, FaceAligner())
+    assert len(crops) == 3 and [p.name for p in missed] == ["wall.png"]
