@@ -40,6 +40,11 @@ BENCHES: dict[str, tuple[str, str]] = {
         "rotor faults in SITL: model-based FDI vs the paper's threshold rule, emergency "
         "landing on a zone, false alarms in fault-free flight (paper Tables 8 and 13)",
     ),
+    "vision": (
+        "companion.bench.vision_bench",
+        "detectors (ours, Yolo-Fastest 1.1/-xl, HOG) on held-out renders and coco128; "
+        "faces on ORL (paper Tables 9 and 14)",
+    ),
     "link": (
         "companion.bench.link_bench",
         "link layer msgs/s and latency over codec, in-process, UDP, TCP and pty serial",

@@ -48,6 +48,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.trials and args.name not in TRIAL_BENCHES:
         raise VegError(f"--trials applies to `veg bench {'|'.join(TRIAL_BENCHES)}`, "
                        f"not to {args.name!r}")
+    for opt in ("coco", "faces"):
+        if getattr(args, opt):
+            if args.name != "vision":
+                raise VegError(f"--{opt} applies to `veg bench vision`, not to {args.name!r}")
+            kwargs[opt] = getattr(args, opt)
     bench.get(args.name)(quick=args.quick, seed=args.seed, **kwargs)
     return 0
 
@@ -353,6 +358,50 @@ def _cmd_faces(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_log_export(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from companion.vision.survlog import export
+
+    if not args.csv and not args.geojson:
+        raise VegError("veg log export: give --csv FILE and/or --geojson FILE")
+    origin = None
+    if args.mission:
+        from companion.mission.schema import load_mission
+
+        origin = load_mission(Path(args.mission)).origin
+    n = export(Path(args.db), Path(args.csv) if args.csv else None,
+               Path(args.geojson) if args.geojson else None, origin)
+    print(f"exported {n} rows of {args.db}"
+          + (f" to {args.csv}" if args.csv else "") + (f" to {args.geojson}" if args.geojson
+                                                       else ""))
+    return 0
+
+
+def _cmd_vision_detect(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    import cv2
+
+    from companion.vision.detector import CLASSES, Detector, DetectorConfig
+
+    classes = tuple(c.strip() for c in args.classes.split(",")) if args.classes else CLASSES
+    model = Path(args.model) if args.model else \
+        Path(__file__).resolve().parent.parent / "vision" / "models" / "veg_det.onnx"
+    det = Detector.load(model, args.names or None,
+                        DetectorConfig(conf_threshold=args.conf, nms_iou=args.nms,
+                                       classes=classes))
+    for path in args.images:
+        img = cv2.imread(path, cv2.IMREAD_COLOR)
+        if img is None:
+            print(f"{path}: cannot read an image, skipped", file=sys.stderr)
+            continue
+        for d in det.detect(img):
+            x1, y1, x2, y2 = d.box
+            print(f"{path}\t{d.cls}\t{d.conf:.3f}\t{x1:.0f} {y1:.0f} {x2:.0f} {y2:.0f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every working verb."""
     from companion import bench
@@ -382,6 +431,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--trials", type=int, default=0,
                    help="maze: seeded mazes (20); faults: trials per scenario and FDI (10)")
+    p.add_argument("--coco", default="",
+                   help="vision: a YOLO-format real-image set (default shared/data/coco128)")
+    p.add_argument("--faces", default="",
+                   help="vision: faces, one folder per person (default shared/data ORL)")
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser("dialect", help="the Veg MAVLink dialect (veg.xml)")
@@ -485,6 +538,31 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--splits", type=int, default=10, help="random splits (10)")
     q.add_argument("--seed", type=int, default=0, help="split seed (0)")
     q.set_defaults(func=_cmd_faces)
+
+    p = sub.add_parser("log", help="the surveillance log: export")
+    lgs = p.add_subparsers(dest="action", metavar="ACTION")
+    lgs.required = True
+    q = lgs.add_parser("export", help="write a surveillance log as CSV and/or GeoJSON")
+    q.add_argument("db", help="the SQLite surveillance log")
+    q.add_argument("--csv", default="", help="CSV file to write")
+    q.add_argument("--geojson", default="", help="GeoJSON file to write")
+    q.add_argument("--mission", default="",
+                   help="mission YAML whose origin turns NED into WGS-84 (default: local m)")
+    q.set_defaults(func=_cmd_log_export)
+
+    p = sub.add_parser("vision", help="onboard vision tools: run a detector on images")
+    vs = p.add_subparsers(dest="action", metavar="ACTION")
+    vs.required = True
+    q = vs.add_parser("detect", help="print the detections in image files")
+    q.add_argument("images", nargs="+")
+    q.add_argument("--model", default="", help="Darknet .cfg (with .weights) or .onnx "
+                   "(YOLOv5/YOLOv8 layouts); default Veg's own detector")
+    q.add_argument("--names", default="", help="class-names file (default <model>.names or "
+                   "coco.names beside the model)")
+    q.add_argument("--conf", type=float, default=0.25, help="confidence threshold (0.25)")
+    q.add_argument("--nms", type=float, default=0.45, help="NMS IoU (0.45)")
+    q.add_argument("--classes", default="", help="class filter, e.g. person,car")
+    q.set_defaults(func=_cmd_vision_detect)
 
     p = sub.add_parser("link", help="MAVLink link tools")
     lsub = p.add_subparsers(dest="action", metavar="ACTION")

@@ -111,6 +111,8 @@ class Detector:
         """Load ``model`` (``.cfg`` or ``.onnx``); ``names`` defaults to ``<model>.names``,
         else ``coco.names`` in the same folder."""
         model = Path(model)
+        if not model.is_file():
+            raise VegError(f"detector: model file {model} not found")
         if names is None:
             for cand in (model.with_suffix(".names"), model.parent / "coco.names"):
                 if cand.is_file():

@@ -69,34 +69,39 @@ def _box(client: int, center_ned, half, rgba=(1, 1, 1, 1), texture: int | None =
     return body
 
 
-def _person(client: int, obj, rgba) -> None:
+def _person(client: int, obj, rgba) -> list[int]:
     n, e, _ = obj.center
     pos = frames.ned_to_enu(np.array([n, e, -0.7])).tolist()
     body = pb.createVisualShape(pb.GEOM_CYLINDER, radius=PERSON_RADIUS_M, length=1.4,
                                 rgbaColor=rgba, physicsClientId=client)
     col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=PERSON_RADIUS_M, height=1.4,
                                   physicsClientId=client)
-    pb.createMultiBody(0, col, body, pos, physicsClientId=client)
+    ids = [pb.createMultiBody(0, col, body, pos, physicsClientId=client)]
     head = pb.createVisualShape(pb.GEOM_SPHERE, radius=0.13, rgbaColor=SKIN,
                                 physicsClientId=client)
     hpos = frames.ned_to_enu(np.array([n, e, -1.55])).tolist()
-    pb.createMultiBody(0, -1, head, hpos, physicsClientId=client)
+    ids.append(pb.createMultiBody(0, -1, head, hpos, physicsClientId=client))
+    return ids
 
 
-def _car(client: int, obj, rgba) -> None:
+def _car(client: int, obj, rgba) -> list[int]:
     n, e, _ = obj.center
     c, s = math.cos(obj.yaw_rad), math.sin(obj.yaw_rad)
-    _box(client, (n, e, -0.55), (2.0, 0.85, 0.35), rgba, yaw=obj.yaw_rad)
-    _box(client, (n, e, -1.1), (1.1, 0.8, 0.25), (0.2, 0.3, 0.4, 1), yaw=obj.yaw_rad)
+    ids = [_box(client, (n, e, -0.55), (2.0, 0.85, 0.35), rgba, yaw=obj.yaw_rad),
+           _box(client, (n, e, -1.1), (1.1, 0.8, 0.25), (0.2, 0.3, 0.4, 1), yaw=obj.yaw_rad)]
     for dx in (-1.3, 1.3):
         for dy in (-0.85, 0.85):
             wn, we = n + c * dx - s * dy, e + s * dx + c * dy
-            _box(client, (wn, we, -0.3), (0.3, 0.1, 0.3), (0.05, 0.05, 0.05, 1),
-                 yaw=obj.yaw_rad, collide=False)
+            ids.append(_box(client, (wn, we, -0.3), (0.3, 0.1, 0.3), (0.05, 0.05, 0.05, 1),
+                            yaw=obj.yaw_rad, collide=False))
+    return ids
 
 
-def build_world(world, client: int) -> tuple[int, ...]:
-    """Create floor, walls, pads and objects; return the ids that count as ground."""
+def build_world(world, client: int, object_bodies: dict[int, int] | None = None
+                ) -> tuple[int, ...]:
+    """Create floor, walls, pads and objects; return the ids that count as ground.
+    ``object_bodies``, when given, is filled with body id -> index in ``world.objects``
+    (what the vision data renderer labels boxes from)."""
     floor_tex = _texture_id(client, world.seed * 31 + 7, "floor")
     n, e = world.size_m
     margin = 10.0
@@ -126,17 +131,21 @@ def build_world(world, client: int) -> tuple[int, ...]:
                            (pad.half_size_m * 0.5, pad.half_size_m * 0.15, 0.001),
                            (1, 1, 1, 1), collide=False))
     rng = np.random.default_rng(world.seed + 5)
-    for obj in world.objects:
+    for k, obj in enumerate(world.objects):
         palette = COLORS[obj.cls]
         rgba = palette[int(rng.integers(len(palette)))]
+        ids: list[int] = []
         if obj.cls == "person":
-            _person(client, obj, rgba)
+            ids = _person(client, obj, rgba)
         elif obj.cls == "car":
-            _car(client, obj, rgba)
+            ids = _car(client, obj, rgba)
         elif obj.cls == "backpack":
-            _box(client, obj.center, (0.15, 0.1, 0.225), rgba, yaw=obj.yaw_rad)
-        elif obj.cls == "cell phone":  # on a small table, screen up
+            ids = [_box(client, obj.center, (0.15, 0.1, 0.225), rgba, yaw=obj.yaw_rad)]
+        elif obj.cls == "cell phone":  # on a small table (not the object), screen up
             tn, te, _ = obj.center
             _box(client, (tn, te, -0.37), (0.3, 0.3, 0.37), (0.45, 0.3, 0.2, 1))
-            _box(client, (tn, te, -0.745), (0.0375, 0.075, 0.005), rgba, yaw=obj.yaw_rad)
+            ids = [_box(client, (tn, te, -0.745), (0.0375, 0.075, 0.005), rgba,
+                        yaw=obj.yaw_rad)]
+        if object_bodies is not None:
+            object_bodies.update({i: k for i in ids})
     return tuple(ground)

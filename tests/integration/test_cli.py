@@ -31,7 +31,8 @@ def test_version():
     assert r.returncode == 0 and re.match(r"veg \d+\.\d+", r.stdout)
 
 
-VERBS = ["bench", "companion", "demo", "dialect", "fw", "link", "mission", "sim"]
+VERBS = ["bench", "companion", "demo", "dialect", "faces", "fw", "link", "log", "mission", "sim",
+         "vision"]
 
 
 def test_help_lists_exactly_the_working_verbs():
