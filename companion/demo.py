@@ -3,19 +3,21 @@
 STAGE: the maze-survey mission (``missions/maze_survey.yaml``) is uploaded through the
 MAVLink mission protocol to the companion's mission server and flown by the companion's
 mission executor on the real firmware in the pybullet maze, through the FC's offboard
-interface, and landed on the goal zone. Every horizontal move goes through the planner
-(A* on the occupancy grid, string pulling, timed trajectory, 1 Hz replanning), and the grid
-is built while flying from the walls in the forward camera's field of view. Position and the
+interface, and landed on the goal zone. Every horizontal move goes through the planner (A*
+on the occupancy grid, string pulling, timed trajectory, 1 Hz replanning), and the grid is
+built while flying from the walls in the forward camera's field of view. Position and the
 map points come from ground truth ("mocap" and SITL landmarks) because VIO does not close
-the loop yet, and vision is not built: the output says so. The FDI component (rotor-fault
-detection and emergency landing, companion/fdi) listens to the FC beside the executor on
-every flight; ``fault`` injects rotor faults (sitl.faults specs, e.g. ``motor=2,at=40``),
-and then the emergency path runs: detection, mission abort, motor-loss mode, the zone
-(the mission's landing zones, routed through the space the map has seen free; none
-reachable: where it is), descent, disarm. The FC's
-telemetry is forwarded to a
-ground-station UDP endpoint, so QGroundControl or MAVProxy can watch (at the demo's speed).
-Writes ``results/demo/<run>/``: summary.json, flight.png, groundtruth.csv.
+the loop yet: the output says so. The forward camera is rendered at 2 Hz in flight and its
+frames go through the vision pipeline (companion/demo_vision.py: Veg's detector, tracker,
+ground positions, surveillance.sqlite), scored against the world's true objects. The FDI
+component (rotor-fault detection and emergency landing, companion/fdi) listens to the FC
+beside the executor on every flight; ``fault`` injects rotor faults (sitl.faults specs, e.g.
+``motor=2,at=40``), and then the emergency path runs: detection, mission abort, motor-loss
+mode, the zone (the mission's landing zones, routed through the space the map has seen free;
+none reachable: where it is), descent, disarm. The FC's telemetry is forwarded to a ground-
+station UDP endpoint, so QGroundControl or MAVProxy can watch (at the demo's speed). Writes
+``results/demo/<run>/``: summary.json, flight.png, groundtruth.csv, surveillance.sqlite (and
+its crops).
 """
 
 from __future__ import annotations
@@ -61,8 +63,9 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     console = Console()
     console.rule("[bold]Veg demo — maze-survey mission, real firmware in SITL (stage: mocap)")
     console.print("Stubbed at this stage: VIO (ground-truth position and wall landmarks are "
-                  "fed instead) and vision. Real: mission protocol, executor, mapping + "
-                  "planner, FDI + emergency landing, firmware.")
+                  "fed instead). Real: mission protocol, executor, mapping + planner, FDI + "
+                  "emergency landing, vision (rendered camera, Veg's detector, tracker, "
+                  "surveillance log), firmware.")
     for f in faults:
         console.print(f"  [yellow]fault to inject:[/] {f.describe()}")
     mission = load_mission(MISSION_FILE)
@@ -88,6 +91,17 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
                 time.sleep(ahead)
 
     sim.ticks_hook.append(lambda s: pace())
+    camera = None
+    from companion.demo_vision import MODEL, DemoCamera
+
+    if MODEL.is_file():
+        run_dir.mkdir(parents=True, exist_ok=True)
+        vis_codec = Codec(1, 100)  # the vision component (DESIGN.md §3)
+        camera = DemoCamera(sim, run_dir, lambda m: gcs_link.write(vis_codec.pack(m)))
+        sim.ticks_hook.append(camera)
+    else:
+        console.print(f"  [yellow]vision off:[/] {MODEL} absent (python -m "
+                      "companion.vision.train_detector)")
     steps = []
 
     def step(name: str, ok: bool) -> None:
@@ -142,6 +156,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         ok = False
     finally:
         gt.close()
+        if camera is not None:
+            camera.close()
         gcs_link.close()
     wall = time.monotonic() - wall0
     pos = np.array([s.pos for s in sim.log])
@@ -168,8 +184,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
             fault_rows.append(row)  # reported without an injected fault: a false alarm
     end = sim.vehicle.state.pos_m
     summary = {
-        "stage": "mission protocol + executor + mapping/planner + FDI + real firmware in SITL; "
-                 "mocap and ground-truth landmarks instead of VIO (vision not yet built)",
+        "stage": "mission protocol + executor + mapping/planner + FDI + vision + real firmware "
+                 "in SITL; mocap and ground-truth landmarks instead of VIO",
         "planner": {"replans": navigator.replans, "path_switches": navigator.switches,
                     "map_cells_known": int(grid.known().sum()),
                     "map_cells_occupied": int(grid.occupied().sum())},
@@ -184,7 +200,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         else None,
         "landing_offset_m": round(math.hypot(end[0] - zone.north_m, end[1] - zone.east_m), 3),
         "hard_contacts": sim.vehicle.hard_contacts, "collisions": sim.vehicle.collisions,
-        "ate_m": None, "detections": None, "faults": fault_rows,
+        "ate_m": None, "faults": fault_rows,
+        "vision": camera.summary(world) if camera is not None else None,
         "landing_zone": zone.name,
         "world": f"maze seed {seed}", "groundtruth": str(gt.path),
     }
@@ -210,7 +227,13 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         ["planner: replans / path switches", f"{navigator.replans} / {navigator.switches}"],
         ["map: cells seen / occupied", f"{summary['planner']['map_cells_known']} / "
                                        f"{summary['planner']['map_cells_occupied']}"],
-        ["ATE, detections", "not yet (VIO in the loop, vision: later issues)"],
+        ["vision: frames / detections / tracks", "off" if camera is None else
+         f"{summary['vision']['frames']} / {summary['vision']['detections']} / "
+         f"{summary['vision']['tracks']}"],
+        ["objects found (track within 1 m)", "-" if camera is None else
+         f"{summary['vision']['objects_found']}/{summary['vision']['objects_in_world']} "
+         f"(position error {summary['vision']['position_error_mean_m']} m)"],
+        ["ATE", "not yet (VIO not in the loop)"],
         ["outputs", str(run_dir)],
     ], console)
     sim.vehicle.close()

@@ -152,26 +152,28 @@ def _descending_through(alt_m: float):
     return lambda sim: -sim.vehicle.state.pos_m[2] < alt_m and sim.vehicle.state.vel_m_s[2] > 0
 
 
-def test_a_rotor_lost_during_take_off_is_found_and_landed_upright():
-    sim = Lockstep(LockstepConfig(seed=21, wind_m_s=1.0))
+def _taking_off(sim: Lockstep):
     assert sim.wait_healthy(5.0)
     sim.arm()
     sim.command(sim.mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), 0, 0, 1.5)
-    comp = _component(sim)
-    out = _flight_with_faults(sim, comp, [(_climbing_through(0.7), 2, 0.0)], 30.0)
-    assert [r.motor for r in comp.reports] == [2]
-    assert comp.report_times_s[0] - out["t_faults"][0] <= 0.1
-    assert not out["armed"] and out["tilt_deg"] < 30 and out["vz"] <= 1.0
+    return _climbing_through(0.7)
 
 
-def test_a_rotor_lost_during_landing_is_found_and_landed_upright():
-    sim = Lockstep(LockstepConfig(seed=22, wind_m_s=1.0))
+def _landing(sim: Lockstep):
     faults_bench._take_off(sim)
     sim.stream_target(0.0, 0.0, -1.5, 2.0)
     sim.command(sim.mav.MAV_CMD_NAV_LAND)
+    return _descending_through(0.8)
+
+
+@pytest.mark.parametrize(("phase", "seed", "rotor"), [(_taking_off, 21, 2), (_landing, 22, 1)],
+                         ids=["take-off", "landing"])
+def test_a_rotor_lost_in_take_off_or_landing_is_found_and_landed_upright(phase, seed, rotor):
+    sim = Lockstep(LockstepConfig(seed=seed, wind_m_s=1.0))
+    when = phase(sim)
     comp = _component(sim)
-    out = _flight_with_faults(sim, comp, [(_descending_through(0.8), 1, 0.0)], 30.0)
-    assert [r.motor for r in comp.reports] == [1]
+    out = _flight_with_faults(sim, comp, [(when, rotor, 0.0)], 30.0)
+    assert [r.motor for r in comp.reports] == [rotor]
     assert comp.report_times_s[0] - out["t_faults"][0] <= 0.1
     assert not out["armed"] and out["tilt_deg"] < 30 and out["vz"] <= 1.0
 
