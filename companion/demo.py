@@ -7,7 +7,7 @@ interface, and landed on the goal zone. Every horizontal move goes through the p
 on the occupancy grid, string pulling, timed trajectory, 1 Hz replanning), and the grid is
 built while flying from the walls in the forward camera's field of view. Position and the
 map points come from ground truth ("mocap" and SITL landmarks) because VIO does not close
-the loop yet: the output says so. The forward camera is rendered at 2 Hz in flight and its
+the loop yet: the output says so. The forward camera is rendered at 5 Hz in flight and its
 frames go through the vision pipeline (companion/demo_vision.py: Veg's detector, tracker,
 ground positions, surveillance.sqlite), scored against the world's true objects. The FDI
 component (rotor-fault detection and emergency landing, companion/fdi) listens to the FC

@@ -1,10 +1,11 @@
 """The demo's camera and vision: frames rendered from the flying vehicle's forward camera
-(sitl.camera, 320 x 240 at ``rate_hz``) through the onboard pipeline (companion.vision:
+(sitl.camera, 320 x 240 at ``rate_hz``: 5 Hz, so that the tracker's IoU matching holds
+while the vehicle flies) through the onboard pipeline (companion.vision:
 Veg's detector, tracker, ground positions, surveillance log), its reports forwarded to the
 ground station; and what was found, scored against the world's true objects.
 
 In the demo the frames are rendered in the simulation's own thread (the vehicle waits for
-them); on the vehicle the pipeline runs in a process of its own.
+them); on the vehicle it is meant to run in a process of its own (not wired yet).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ class DemoCamera:
     """A lockstep tick hook: a frame every 1/``rate_hz`` s of flight, through the pipeline."""
 
     def __init__(self, sim, run_dir: Path, send: Callable[[Any], None],
-                 rate_hz: float = 2.0, min_altitude_m: float = 0.5) -> None:
+                 rate_hz: float = 5.0, min_altitude_m: float = 0.5) -> None:
         from companion.vision.detector import Detector
         from companion.vision.pipeline import VisionPipeline
         from companion.vision.survlog import SurveillanceLog

@@ -250,9 +250,23 @@ def _cmd_companion(args: argparse.Namespace) -> int:
                          on_change=param_changed)
     for name, value in params.values.items():
         executor.apply_param(name, value)
+    from companion.airframe import load_airframe
+    from companion.fdi.component import FdiComponent
+    from companion.fdi.emergency import LandingZone
+    from companion.fdi.model import RotorModel
+    from companion.mission.convert import global_to_ned
+
+    def landing_zones() -> list[LandingZone]:  # the rally points uploaded, in local NED
+        return [LandingZone(f"rally{k}", *global_to_ned(executor.origin, it.x / 1e7,
+                                                         it.y / 1e7))
+                for k, it in enumerate(server.store.rally)]
+
+    fdi = FdiComponent(RotorModel.from_airframe(load_airframe(args.airframe)),
+                       on_fault=lambda rep: executor.abort(rep.describe()),
+                       zones_provider=landing_zones)
     comps = [Heartbeat(1, 191), Heartbeat(1, 197), Heartbeat(1, 100), TimeSync(1, 191),
              server, OriginHome(Origin(), on_origin=new_origin), executor,
-             MissionStartProxy(executor), params]
+             MissionStartProxy(executor), params, fdi]
     clock = WallClock()
     node = CompanionNode(clock, comps, links, Path(args.tlog_dir) if args.tlog_dir else None,
                          proxied={(1, 1): set(protocol.MESSAGE_TYPES)},
@@ -493,6 +507,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--api", default="", help="API link for MAVSDK, e.g. udpin:0.0.0.0:14540")
     p.add_argument("--tlog-dir", default="", help="write a .tlog of every link here")
     p.add_argument("--params", default="", help="YAML file that keeps the companion's params")
+    p.add_argument("--airframe", default="veg_quad",
+                   help="airframe name or YAML for the rotor-fault detector (veg_quad)")
     p.add_argument("--signing-key", default="",
                    help="MAVLink 2 signing on the GCS links: key file (32 bytes, 64 hex digits "
                         "or a passphrase line, as MAVProxy's `signing setup`)")

@@ -54,11 +54,13 @@ class FdiComponent:
                  planner: RoutePlanner = straight_route,
                  on_fault: Callable[[FaultReport], None] | None = None,
                  system_id: int = 1, component_id: int = 191, status_hz: float = 5.0,
-                 motor_loss_from: float = 0.5) -> None:
+                 motor_loss_from: float = 0.5,
+                 zones_provider: Callable[[], Sequence[LandingZone]] | None = None) -> None:
         self.model = model
         self.detector = ModelFdi(model, config)
         self.collator = FcSampleCollator()
         self.zones = list(zones)
+        self.zones_provider = zones_provider  # asked at the fault (e.g. the rally points now)
         self.emergency_cfg = emergency or EmergencyConfig()
         self.planner = planner
         self.on_fault = on_fault
@@ -146,6 +148,8 @@ class FdiComponent:
             self._ml_motor = rep.motor
         twr = thrust_to_weight(self.model, rep.motor, 1.0 if ml_mode else loss)
         out: list[Any] = []
+        if self.zones_provider is not None:
+            self.zones = list(self.zones_provider())
         if self.zones and self._pos is not None and first:
             origin = stopping_point(self._pos, self._vel, self.emergency_cfg)
             choice = choose_zone(self.zones, origin, twr, self.emergency_cfg, self.planner)

@@ -9,8 +9,10 @@ set uses seeds 1000+), trains, and writes ``veg_det.onnx``, ``veg_det.names`` an
 Network: a one-stage, anchor-free, tiny-YOLO-style CNN, 8 convolutions (3x3 conv + batch
 norm + leaky ReLU, four of stride 2, then two at the 20 x 20 grid, a 1x1 head), 320 x 320
 input, one output cell per 16 x 16 pixels predicting objectness, the four class scores
-and the box (centre offset in the cell through a sigmoid, size as exp(.) x 64 px). Each
-ground-truth box is assigned to the cell of its centre (YOLOv1's rule; Redmon et al. 2016).
+and the box (centre offset 2 sigmoid(.) - 0.5 in cells, size exp(.) x 64 px). Each
+ground-truth box is assigned to the cell of its centre and to the two neighbours nearest
+its centre along x and y (YOLOv5's rule, Jocher et al. 2020: three times the positives).
+Augmentation: horizontal flips and a random zoom of 0.75-1.25 about the image centre.
 Loss: binary cross-entropy on objectness (all cells) and classes (assigned cells), L1 on
 the centre offset and log-size (assigned cells). The export decodes in the graph and
 writes the YOLOv5 layout (1, N, 5 + C), boxes in input pixels, which
@@ -67,6 +69,23 @@ def load_split(root: Path) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
+def _zoom(img: np.ndarray, boxes: np.ndarray, k: float):
+    """Scale the image by ``k`` about its centre (grey border), boxes with it, clipped;
+    boxes that lose most of themselves are dropped."""
+    c = INPUT_PX / 2
+    m = np.array([[k, 0, c - k * c], [0, k, c - k * c]], np.float32)
+    out = cv2.warpAffine(np.ascontiguousarray(img), m, (INPUT_PX, INPUT_PX),
+                         borderValue=(114, 114, 114))
+    if not len(boxes):
+        return out, boxes
+    b = boxes.copy()
+    b[:, 1:] = b[:, 1:] * k + (c - k * c)
+    area0 = (b[:, 3] - b[:, 1]) * (b[:, 4] - b[:, 2])
+    b[:, 1:] = np.clip(b[:, 1:], 0, INPUT_PX)
+    area = (b[:, 3] - b[:, 1]) * (b[:, 4] - b[:, 2])
+    return out, b[area > 0.4 * np.maximum(area0, 1e-6)]
+
+
 def build_model():
     """The network (module docstring)."""
     import torch.nn as nn
@@ -93,13 +112,19 @@ def targets(boxes_list, grid: int):
         # larger boxes first, so that a small one sharing a cell wins it
         for c, x1, y1, x2, y2 in sorted(b.tolist(), key=lambda r: -(r[3] - r[1]) * (r[4] - r[2])):
             cx, cy, bw, bh = (x1 + x2) / 2, (y1 + y2) / 2, max(x2 - x1, 1), max(y2 - y1, 1)
-            gx, gy = min(int(cx / STRIDE), grid - 1), min(int(cy / STRIDE), grid - 1)
-            obj[i, gy, gx] = 1
-            cls[i, :, gy, gx] = 0
-            cls[i, int(c), gy, gx] = 1
-            box[i, :, gy, gx] = torch.tensor([cx / STRIDE - gx, cy / STRIDE - gy,
-                                              math.log(bw / SIZE_PRIOR_PX),
-                                              math.log(bh / SIZE_PRIOR_PX)])
+            fx, fy = cx / STRIDE, cy / STRIDE
+            gx, gy = min(int(fx), grid - 1), min(int(fy), grid - 1)
+            nx = gx - 1 if fx - gx < 0.5 else gx + 1  # the neighbour nearer the centre
+            ny = gy - 1 if fy - gy < 0.5 else gy + 1
+            for cx_, cy_ in ((gx, gy), (nx, gy), (gx, ny)):
+                if not (0 <= cx_ < grid and 0 <= cy_ < grid):
+                    continue
+                obj[i, cy_, cx_] = 1
+                cls[i, :, cy_, cx_] = 0
+                cls[i, int(c), cy_, cx_] = 1
+                box[i, :, cy_, cx_] = torch.tensor([fx - cx_, fy - cy_,
+                                                    math.log(bw / SIZE_PRIOR_PX),
+                                                    math.log(bh / SIZE_PRIOR_PX)])
     return obj, cls, box
 
 
@@ -116,7 +141,7 @@ def loss_fn(pred, obj, cls, box):
         l_cls = fn.binary_cross_entropy_with_logits(p_cls, t_cls)
         p_box = pred[:, :4].permute(0, 2, 3, 1)[pos]
         t_box = box.permute(0, 2, 3, 1)[pos]
-        l_box = (fn.l1_loss(torch.sigmoid(p_box[:, :2]), t_box[:, :2])
+        l_box = (fn.l1_loss(2 * torch.sigmoid(p_box[:, :2]) - 0.5, t_box[:, :2])
                  + fn.l1_loss(p_box[:, 2:], t_box[:, 2:]))
     else:
         l_cls = l_box = pred.sum() * 0
@@ -142,8 +167,8 @@ class Exported:
 
             def forward(self, x):
                 p = self.net(x)
-                cx = (torch.sigmoid(p[:, 0:1]) + self.gx) * STRIDE
-                cy = (torch.sigmoid(p[:, 1:2]) + self.gy) * STRIDE
+                cx = (2 * torch.sigmoid(p[:, 0:1]) - 0.5 + self.gx) * STRIDE
+                cy = (2 * torch.sigmoid(p[:, 1:2]) - 0.5 + self.gy) * STRIDE
                 wh = torch.exp(p[:, 2:4].clamp(max=4.0)) * SIZE_PRIOR_PX
                 rest = torch.sigmoid(p[:, 4:])
                 out = torch.cat([cx, cy, wh, rest], dim=1)  # (1, 5 + C, g, g)
@@ -180,6 +205,7 @@ def train(train_dir: Path, out_dir: Path, epochs: int, seed: int, batch: int = 3
                     b = b.copy()
                     if len(b):
                         b[:, [1, 3]] = INPUT_PX - b[:, [3, 1]]
+                img, b = _zoom(img, b, float(rng.uniform(0.75, 1.25)))
                 imgs.append(np.ascontiguousarray(img))
                 boxes.append(b)
             x = torch.from_numpy(np.stack(imgs)).permute(0, 3, 1, 2).float() / 255.0
@@ -225,7 +251,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "models")
     ap.add_argument("--data", type=Path, default=Path("build/detector_data/train"))
-    ap.add_argument("--epochs", type=int, default=30)
+    ap.add_argument("--epochs", type=int, default=60)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     if not (args.data / "images").is_dir():

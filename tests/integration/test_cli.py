@@ -179,6 +179,10 @@ def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
     assert doc["ok"] and doc["distance_m"] > 2.0 and doc["planned_deviation_max_m"] < 0.3
     assert doc["collisions"] == 0 and doc["planner"]["replans"] > 0
     assert doc["faults"] == []  # the FDI listened to the whole mission: no false alarm
+    vision = doc["vision"]  # Veg's detector ships with the repository
+    assert vision["frames"] > 50 and vision["bad_frames"] == 0 and vision["detections"] > 0
+    assert vision["objects_found"] >= 1 and vision["position_error_mean_m"] < 0.5
+    assert (tmp_path / vision["surveillance_log"]).is_file()
     assert (summary.parent / "flight.png").stat().st_size > 10_000
 
 
