@@ -5,7 +5,7 @@ Veg's detector, tracker, ground positions, surveillance log), its reports forwar
 ground station; and what was found, scored against the world's true objects.
 
 In the demo the frames are rendered in the simulation's own thread (the vehicle waits for
-them); on the vehicle it is meant to run in a process of its own (not wired yet).
+them); on the vehicle companion.vision.worker runs it in a process of its own.
 """
 
 from __future__ import annotations

@@ -57,19 +57,20 @@ def _look(client, eye_ned, target_ned, roll_rad, cfg: RenderConfig, light):
     down = np.array([0.0, 0.0, 1.0])
     right = np.cross(down, fwd)
     right /= max(np.linalg.norm(right), 1e-9)
-    up0 = np.cross(fwd, right)  # NED "up" of the image, before roll
-    up = math.cos(roll_rad) * up0 + math.sin(roll_rad) * right
-    right = math.cos(roll_rad) * right - math.sin(roll_rad) * up0
+    img_down = np.cross(fwd, right)  # the image's "down" in NED (z forward x x right)
+    # roll about the optical axis: (right, down) turned together
+    img_down, right = (math.cos(roll_rad) * img_down + math.sin(roll_rad) * right,
+                       math.cos(roll_rad) * right - math.sin(roll_rad) * img_down)
     view = pb.computeViewMatrix(frames.ned_to_enu(np.asarray(eye_ned)).tolist(),
                                 frames.ned_to_enu(np.asarray(target_ned)).tolist(),
-                                frames.ned_to_enu(-up).tolist(), physicsClientId=client)
+                                frames.ned_to_enu(-img_down).tolist(), physicsClientId=client)
     proj = pb.computeProjectionMatrixFOV(cfg.vfov_deg, cfg.width / cfg.height, 0.05, 60.0,
                                          physicsClientId=client)
     _, _, rgba, _, seg = pb.getCameraImage(cfg.width, cfg.height, view, proj,
                                            renderer=pb.ER_TINY_RENDERER,
                                            physicsClientId=client, **light)
     img = np.reshape(np.asarray(rgba, dtype=np.uint8), (cfg.height, cfg.width, 4))[:, :, :3]
-    r_ned_cam = np.column_stack([right, -up, fwd])  # optical x right, y down, z forward
+    r_ned_cam = np.column_stack([right, img_down, fwd])  # optical x right, y down, z fwd
     return (np.ascontiguousarray(img[:, :, ::-1]), np.reshape(np.asarray(seg), img.shape[:2]),
             r_ned_cam)
 

@@ -4,9 +4,10 @@ VEG_FACE_MATCH, STATUSTEXT for a watch-list match).
 
 Sans-I/O: :meth:`VisionPipeline.process` is given the frame, its number and FC time, and
 the camera's pose; it returns the messages to send. A bad frame (empty, wrong type) is
-counted and skipped with no row written: the next good frame goes on as usual. It is meant
-to run in a process of its own beside the control path; that wiring (and the demo's use of
-it) is not built yet.
+counted and skipped with no row written: the next good frame goes on as usual.
+companion.vision.worker runs it in a process of its own beside the control path (the demo,
+in lockstep, calls it in the simulation's thread; ``veg companion`` does not start a camera
+yet).
 """
 
 from __future__ import annotations
