@@ -57,14 +57,17 @@ def _detectors(quick: bool) -> dict:
     return out, missing
 
 
-def _heldout() -> Path:
-    if not (HELDOUT_DIR / "images").is_dir():
+def _heldout(quick: bool) -> Path:
+    """The held-out rendered set (quick: its first world seed only), rendered once."""
+    out = HELDOUT_DIR.with_name(HELDOUT_DIR.name + "_quick") if quick else HELDOUT_DIR
+    seeds = HELDOUT_SEEDS[:1] if quick else HELDOUT_SEEDS
+    if not (out / "images").is_dir():
         from sitl.detection_data import write_dataset
 
-        print(f"rendering the held-out set (world seeds {HELDOUT_SEEDS.start}-"
-              f"{HELDOUT_SEEDS.stop - 1}) into {HELDOUT_DIR}", flush=True)
-        write_dataset(HELDOUT_DIR, HELDOUT_SEEDS, seed=2)
-    return HELDOUT_DIR
+        print(f"rendering the held-out set (world seeds {seeds.start}-{seeds.stop - 1}) "
+              f"into {out}", flush=True)
+        write_dataset(out, seeds, seed=2)
+    return out
 
 
 def _time_frames(detect, samples) -> dict:
@@ -92,7 +95,7 @@ def run(quick: bool = False, seed: int = 0, coco: str | None = None,
     coco_dir = Path(coco) if coco else shared_data() / "coco128"
     faces_dir = Path(faces) if faces else shared_data() / "faces" / "orl_faces"
     sets, notes = {}, []
-    sets["held-out rendered"] = load_yolo(_heldout())
+    sets["held-out rendered"] = load_yolo(_heldout(quick))
     if (coco_dir / "images").is_dir():
         sets["coco128 (real)"] = load_yolo(coco_dir)
     else:

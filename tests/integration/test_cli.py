@@ -145,6 +145,21 @@ def test_bench_maze_flies_seeded_mazes_through_the_planner(tmp_path):
 
 
 @pytest.mark.slow
+def test_bench_vision_quick_scores_every_detector_present(tmp_path):
+    from companion.vision.data import shared_data
+
+    r, m = _bench(tmp_path, "vision", "--quick")
+    assert 0.3 < m["held_out_veg_map50"] <= 1.0  # generous: the full run measures it
+    assert "paper" in r.stdout and "Tables 9 and 14" in r.stdout
+    if (shared_data() / "models" / "yolo-fastest-1.1").is_dir():
+        assert m["coco128_yolo_fastest_1.1_xl_person_ap50"] > 0.2  # a real detector, real images
+    else:
+        assert "absent" in r.stdout
+    bad = veg("bench", "planner", "--coco", "/x")
+    assert bad.returncode == 2 and "--coco applies to `veg bench vision`" in bad.stderr
+
+
+@pytest.mark.slow
 @pytest.mark.sitl
 def test_bench_faults_quick_compares_both_detectors(tmp_path):
     r, m = _bench(tmp_path, "faults", "--quick")
