@@ -16,8 +16,8 @@ beside the executor on every flight; ``fault`` injects rotor faults (sitl.faults
 mode, the zone (the mission's landing zones, routed through the space the map has seen free;
 none reachable: where it is), descent, disarm. The FC's telemetry is forwarded to a ground-
 station UDP endpoint, so QGroundControl or MAVProxy can watch (at the demo's speed). Writes
-``results/demo/<run>/``: summary.json, flight.png, groundtruth.csv, surveillance.sqlite (and
-its crops).
+``results/demo/<run>/``: summary.json, report.html (self-contained), flight.png,
+groundtruth.csv, surveillance.sqlite (and its crops).
 """
 
 from __future__ import annotations
@@ -140,7 +140,14 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
              upload_exchange(exchange, mission_items(mission)) == 0)
         step(f"landing zones uploaded as rally points ({len(mission.landing_zones)})",
              upload_exchange(exchange, rally_items(mission), 2) == 0)
-        outcome = flight.fly(180.0, lambda t, text: console.print(f"       t={t:5.1f} s  {text}"))
+        from companion.demo_live import LiveView
+
+        live = LiveView(console, sim, executor, navigator, fdi, camera,
+                        len(mission_items(mission)))
+        sim.ticks_hook.append(live)
+        with live:
+            outcome = flight.fly(180.0, lambda t, text: console.print(f"       t={t:5.1f} s  "
+                                                                       f"{text}"))
         if faults:
             step(f"fault detected and identified ({len(fdi.reports)} report(s))",
                  _identified(faults, fdi.reports))
@@ -209,6 +216,15 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     if len(sim.log) > 2:
         summary["plot"] = str(plot_flight(run_dir / "flight.png", world, sim.log, planned, grid,
                                           track))
+    from collections import Counter
+
+    from companion.demo_report import write_report
+
+    events = [(t, f"{'ok' if good else 'FAILED'}: {name}") for name, good, t in steps]
+    events += outcome.events if outcome is not None else []
+    summary["report"] = str(write_report(
+        run_dir, summary, sim.log, sorted(events),
+        dict(Counter(m.get_type() for m in sim.messages))))
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print_table("Veg demo summary", ["item", "value"], [
         ["result", "OK" if ok else "FAILED"],

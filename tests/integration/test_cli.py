@@ -199,6 +199,33 @@ def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
     assert vision["objects_found"] >= 1 and vision["position_error_mean_m"] < 0.5
     assert (tmp_path / vision["surveillance_log"]).is_file()
     assert (summary.parent / "flight.png").stat().st_size > 10_000
+    _report_loads_in_a_browser(tmp_path / doc["report"], tmp_path)
+
+
+def _report_loads_in_a_browser(report, tmp_path):
+    """Debian's chromium, headless: the page loads with no console error and shows the
+    plots (the screenshot is far from blank where they are)."""
+    import shutil
+
+    import cv2
+
+    browser = shutil.which("chromium")
+    if browser is None:
+        pytest.skip("chromium absent (./run installs Debian's chromium)")
+    shot = tmp_path / "report.png"
+    common = [browser, "--headless=new", "--no-sandbox", "--disable-gpu",
+              "--enable-logging=stderr", "--v=0"]
+    r = subprocess.run([*common, "--window-size=1000,2600", f"--screenshot={shot}",
+                        report.as_uri()], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    console = [ln for ln in r.stderr.splitlines() if "CONSOLE" in ln or "Uncaught" in ln]
+    assert console == [], console
+    dom = subprocess.run([*common, "--dump-dom", report.as_uri()], capture_output=True,
+                         text=True, timeout=120).stdout
+    assert dom.count("<img") >= 3 and "Detections" in dom and "Faults (FDI)" in dom
+    img = cv2.imread(str(shot), cv2.IMREAD_GRAYSCALE)
+    plots = img[500:1700]  # the trajectory and time plots
+    assert img.shape == (2600, 1000) and float(plots.std()) > 20.0
 
 
 @pytest.mark.slow
