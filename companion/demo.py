@@ -133,6 +133,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     flight = MappedFlight(sim, executor, navigator, seed, fdi=fdi)
     ok = True
     outcome = None
+    interrupted = False
     try:
         step("estimator healthy (attitude settled, mocap position)", sim.wait_healthy(5))
         flight.look()
@@ -161,6 +162,18 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         step("touched down and disarmed", outcome.landed)
     except RuntimeError:
         ok = False
+    except KeyboardInterrupt:  # Ctrl-C (or SIGTERM): land, then write what ran
+        ok, interrupted = False, True
+        console.print(f"  [yellow]interrupted[/] at t={sim.t_s:5.1f} s: landing where it is")
+        executor.abort("interrupted by the user")
+        try:
+            if sim.fw.debug().armed:
+                sim.command(sim.mav.MAV_CMD_NAV_LAND)
+                sim.run_until(lambda: not sim.fw.debug().armed, 30.0)
+            steps.append(("interrupted; landed and disarmed", not sim.fw.debug().armed,
+                          round(sim.t_s, 2)))
+        except KeyboardInterrupt:  # a second Ctrl-C: stop at once, still write the report
+            steps.append(("interrupted twice: stopped in the air", False, round(sim.t_s, 2)))
     finally:
         gt.close()
         if camera is not None:
@@ -196,7 +209,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         "planner": {"replans": navigator.replans, "path_switches": navigator.switches,
                     "map_cells_known": int(grid.known().sum()),
                     "map_cells_occupied": int(grid.occupied().sum())},
-        "ok": ok, "steps": steps, "mission_items_reached": executor.reached,
+        "ok": ok, "interrupted": interrupted, "steps": steps,
+        "mission_items_reached": executor.reached,
         "sim_time_s": round(sim.t_s, 2), "wall_time_s": round(wall, 2),
         "distance_m": round(dist, 2),
         "path_deviation_mean_m": round(float(np.mean(dev)), 3) if len(dev) else None,
@@ -253,7 +267,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         ["outputs", str(run_dir)],
     ], console)
     sim.vehicle.close()
-    return 0 if ok else 1
+    return 130 if interrupted else (0 if ok else 1)
 
 
 def _identified(faults, reports) -> bool:

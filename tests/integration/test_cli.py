@@ -243,6 +243,46 @@ def test_demo_with_a_rotor_fault_runs_the_emergency_path(tmp_path):
     assert doc["collisions"] == 0
 
 
+@pytest.mark.slow
+@pytest.mark.sitl
+def test_demo_ctrl_c_lands_and_still_writes_the_report(tmp_path):
+    import os
+    import signal
+
+    proc = subprocess.Popen([*VEG, "demo", "--speed", "2", "--gcs", "udpout:127.0.0.1:9"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=tmp_path, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    for line in proc.stdout:  # in flight, on the first corridor
+        if "mission item 1 reached" in line:
+            break
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, out + err
+    assert "interrupted" in out and "Traceback" not in err
+    (summary,) = (tmp_path / "results" / "demo").glob("*/summary.json")
+    doc = json.loads(summary.read_text())
+    assert doc["interrupted"] and not doc["ok"]
+    assert doc["steps"][-1][:2] == ["interrupted; landed and disarmed", True]
+    assert (summary.parent / "report.html").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+@pytest.mark.sitl
+def test_demo_is_deterministic_for_a_seed(tmp_path):
+    docs = []
+    for k in range(2):
+        run = tmp_path / str(k)
+        run.mkdir()
+        r = veg("demo", "--seed", "0", "--gcs", "udpout:127.0.0.1:9", cwd=run, timeout=300)
+        assert r.returncode == 0, r.stdout + r.stderr
+        (summary,) = (run / "results" / "demo").glob("*/summary.json")
+        docs.append(json.loads(summary.read_text()))
+    a, b = docs
+    assert abs(a["distance_m"] - b["distance_m"]) < 0.05
+    assert a["vision"]["detections_by_class"] == b["vision"]["detections_by_class"]
+    assert a["mission_items_reached"] == b["mission_items_reached"]
+
+
 def test_demo_bad_fault_spec_is_exit_2():
     r = veg("demo", "--fault", "motor=7,at=1")
     assert r.returncode == 2 and "motor must be 0, 1, 2 or 3" in r.stderr
