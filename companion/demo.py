@@ -32,6 +32,7 @@ import numpy as np
 from rich.console import Console
 
 from companion.bench.results import print_table
+from companion.errors import VegError
 from companion.link.transports import open_transport
 from companion.missionrun import plot_flight, polyline_distances
 
@@ -39,7 +40,8 @@ MISSION_FILE = Path(__file__).resolve().parent.parent / "missions" / "maze_surve
 
 
 def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.inf,
-        out_root: Path = Path("results/demo"), fault: str = "") -> int:
+        out_root: Path = Path("results/demo"), fault: str = "", world_name: str = "maze",
+        gui: bool = False) -> int:
     """Fly the demo mission and print its summary; return an exit code.
 
     ``fault``: sitl.faults spec(s) to inject (rotor index 0-3, sim time in s); a bad spec
@@ -59,6 +61,13 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     from sitl.session import GroundTruthWriter
 
     faults = parse_faults(fault) if fault else []
+    from sitl.worlds import make_world
+
+    make_world(world_name, seed)  # an unknown name: VegError naming the valid ones
+    if world_name != "maze":
+        raise VegError(f"--world {world_name}: the demo mission ({MISSION_FILE.name}) is "
+                       "written for the maze world; run `veg sim --world "
+                       f"{world_name}` to fly that world by hand")
 
     console = Console()
     console.rule("[bold]Veg demo — maze-survey mission, real firmware in SITL (stage: mocap)")
@@ -71,7 +80,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     mission = load_mission(MISSION_FILE)
     run_dir = out_root / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     gcs_link = open_transport(gcs)
-    sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world="maze", faults=faults))
+    sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world="maze", faults=faults,
+                                  gui=gui))
     world = sim.vehicle.world
     forward = sim.fc_tx
 

@@ -35,7 +35,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from companion import demo
 
     return demo.run(seed=args.seed, gcs=args.gcs, speed=_parse_speed(args.speed),
-                    fault=args.fault)
+                    fault=args.fault, world_name=args.world, gui=args.gui)
 
 
 TRIAL_BENCHES = ("maze", "faults")
@@ -429,8 +429,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
 
     p = sub.add_parser("demo", help="run the main demo (stage: SITL flight of the real firmware)")
+    p.add_argument("--world", default="maze", help="world of the demo mission (maze)")
     p.add_argument("--seed", type=int, default=0, help="maze seed (default 0)")
     p.add_argument("--speed", default="max", help="real-time factor or 'max' (default max)")
+    p.add_argument("--gui", action="store_true", help="open pybullet's 3-D view (a display)")
     p.add_argument("--gcs", default="udpout:127.0.0.1:14550",
                    help="ground-station endpoint (default udpout:127.0.0.1:14550)")
     p.add_argument("--fault", default="",

@@ -283,9 +283,15 @@ def test_demo_is_deterministic_for_a_seed(tmp_path):
     assert a["mission_items_reached"] == b["mission_items_reached"]
 
 
-def test_demo_bad_fault_spec_is_exit_2():
-    r = veg("demo", "--fault", "motor=7,at=1")
-    assert r.returncode == 2 and "motor must be 0, 1, 2 or 3" in r.stderr
+@pytest.mark.parametrize(("args", "says"), [
+    (["--fault", "motor=7,at=1"], "motor must be 0, 1, 2 or 3"),
+    (["--world", "moon"], "unknown world 'moon'; valid worlds: maze, field, hall"),
+    (["--world", "field"], "written for the maze world"),
+    (["--speed", "-1"], "give a positive number or 'max'"),
+])
+def test_demo_bad_input_is_one_clear_line_exit_2(args, says):
+    r = veg("demo", *args)
+    assert r.returncode == 2 and says in r.stderr, r.stderr
     assert "Traceback" not in r.stderr
 
 
