@@ -107,7 +107,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     if MODEL.is_file():
         run_dir.mkdir(parents=True, exist_ok=True)
         vis_codec = Codec(1, 100)  # the vision component (DESIGN.md §3)
-        camera = DemoCamera(sim, run_dir, lambda m: gcs_link.write(vis_codec.pack(m)))
+        camera = DemoCamera(sim, run_dir, lambda m: gcs_link.write(vis_codec.pack(m)),
+                            mission.surveillance)
         sim.ticks_hook.append(camera)
     else:
         console.print(f"  [yellow]vision off:[/] {MODEL} absent (python -m "

@@ -22,9 +22,11 @@ MODEL = Path(__file__).resolve().parent / "vision" / "models" / "veg_det.onnx"
 class DemoCamera:
     """A lockstep tick hook: a frame every 1/``rate_hz`` s of flight, through the pipeline."""
 
-    def __init__(self, sim, run_dir: Path, send: Callable[[Any], None],
+    def __init__(self, sim, run_dir: Path, send: Callable[[Any], None], surveillance=None,
                  rate_hz: float = 5.0, min_altitude_m: float = 0.5) -> None:
-        from companion.vision.detector import Detector
+        """``surveillance``: the mission's settings (classes, watch list, minimum
+        confidence; companion.mission.schema.Surveillance); None: all classes at 0.5."""
+        from companion.vision.detector import CLASSES, Detector, DetectorConfig
         from companion.vision.pipeline import VisionPipeline
         from companion.vision.survlog import SurveillanceLog
         from sitl.camera import CameraModel
@@ -32,7 +34,11 @@ class DemoCamera:
         self.model = CameraModel(width=320, height=240)
         self.log_path = run_dir / "surveillance.sqlite"
         self.log = SurveillanceLog(self.log_path)
-        self.pipe = VisionPipeline(Detector.load(MODEL), self.model.K, log=self.log)
+        classes = tuple(surveillance.classes) if surveillance else CLASSES
+        self.pipe = VisionPipeline(
+            Detector.load(MODEL, cfg=DetectorConfig(classes=classes)), self.model.K,
+            log=self.log, watch_list=tuple(surveillance.watch_list) if surveillance else (),
+            min_confidence=surveillance.min_confidence if surveillance else 0.5)
         self.send = send
         self.period_s = 1.0 / rate_hz
         self.min_altitude_m = min_altitude_m
