@@ -96,6 +96,9 @@ class Detector:
         except cv2.error as err:
             raise VegError(f"detector: {p} is not a model OpenCV can load "
                            f"({str(err).strip().splitlines()[-1][:120]})") from None
+        # OpenCV's thread count is process-wide: set once here (the pipeline has a process of
+        # its own on the vehicle), not on every frame
+        cv2.setNumThreads(self.cfg.threads)
         self.net.setPreferableBackend(cv2.dnn.DNN_BACKEND_OPENCV)
         self.net.setPreferableTarget(cv2.dnn.DNN_TARGET_CPU)
         self.out_names = self.net.getUnconnectedOutLayersNames()
@@ -144,7 +147,6 @@ class Detector:
         if img.size == 0 or img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
             raise VegError(f"detector: frame of shape {img.shape} and dtype {img.dtype} is not "
                            "a BGR uint8 image")
-        cv2.setNumThreads(self.cfg.threads)
         canvas, k, x0, y0 = self._letterbox(img)
         s = self.cfg.input_px
         blob = cv2.dnn.blobFromImage(canvas, 1 / 255.0, (s, s), swapRB=True, crop=False)

@@ -151,8 +151,9 @@ def hog_people(conf_scale: float = 1.0) -> Callable[[np.ndarray], list[Detection
     hog = cv2.HOGDescriptor()
     hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
 
+    cv2.setNumThreads(1)  # one core, as the CNN detectors are timed (process-wide)
+
     def detect(img: np.ndarray) -> list[Detection]:
-        cv2.setNumThreads(1)
         h, w = img.shape[:2]
         k = min(1.0, 640 / max(h, w))  # its 64 x 128 window needs the full resolution
         small = cv2.resize(img, (round(w * k), round(h * k))) if k < 1 else img
