@@ -205,9 +205,11 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
             else fdi.landing.choice.zone)  # the FDI's choice, or "here" when none was reachable
     fault_rows = [{"injected": f.describe(), "rotor": f.motor, "at_s": f.at_s} for f in faults]
     for i, rep in enumerate(fdi.reports):
+        refined = float(fdi.detector.loss[rep.motor])  # after the refinement intervals
         row = {"reported": rep.describe(), "rotor_reported": rep.motor,
-               "thrust_loss_est": None if math.isnan(rep.thrust_loss) else
-               round(rep.thrust_loss, 3), "t_s": round(fdi.report_times_s[i], 3)}
+               "thrust_loss_at_alarm": None if math.isnan(rep.thrust_loss) else
+               round(rep.thrust_loss, 3), "thrust_loss_est": round(refined, 3),
+               "t_s": round(fdi.report_times_s[i], 3)}
         if i < len(fault_rows):
             row["detection_s"] = round(row["t_s"] - fault_rows[i]["at_s"], 3)
             fault_rows[i].update(row)

@@ -114,10 +114,12 @@ def write_report(run_dir: Path, summary: dict, log, events: list[tuple[float, st
     parts.append("<h2>Faults (FDI)</h2>")
     faults = summary.get("faults") or []
     if faults:
-        parts.append("<table><tr><th>injected</th><th>reported</th><th>detection s</th></tr>")
+        parts.append("<table><tr><th>injected</th><th>reported (at the alarm)</th>"
+                     "<th>thrust loss, refined</th><th>detection s</th></tr>")
         for f in faults:
             parts.append(f"<tr><td>{html.escape(str(f.get('injected', '-')))}</td>"
                          f"<td>{html.escape(str(f.get('reported', 'not detected')))}</td>"
+                         f"<td>{f.get('thrust_loss_est', '-')}</td>"
                          f"<td>{f.get('detection_s', '-')}</td></tr>")
         parts.append("</table>")
     else:

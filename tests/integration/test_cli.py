@@ -239,6 +239,7 @@ def test_demo_with_a_rotor_fault_runs_the_emergency_path(tmp_path):
     doc = json.loads(summary.read_text())
     (fault,) = doc["faults"]  # exactly the injected one: no second, false, report
     assert fault["rotor_reported"] == 3 and fault["detection_s"] <= 0.1
+    assert fault["thrust_loss_est"] > 0.8  # a total loss, refined after the alarm
     assert doc["landing_zone"] == "goal" and doc["landing_offset_m"] <= 0.3
     assert doc["collisions"] == 0
 
