@@ -62,6 +62,11 @@ class ModelFdiConfig:
     bias_time_constant_s: float = 2.0
     min_altitude_m: float = 0.3
     min_command: float = 0.1  # mean motor command below this: idle or cut, no test
+    # a rotor commanded at or below this (the firmware idles at 0.08) has no thrust to lose
+    # and the model is least accurate there; its CUSUM is held at zero. In motor-loss mode
+    # the lost rotor's diagonal partner idles, and a slow drift once summed over 6 s of
+    # spinning flight into a false second fault on it.
+    rotor_idle_command: float = 0.1
     esc_sigma_fraction: float = 0.03  # of w_max: ESC speed-report noise and lag-model error
     esc_shift_sigma: float = 4.0
     esc_h: float = 20.0
@@ -202,6 +207,7 @@ class ModelFdi:
         gw = g * wgt[:, None]
         llr = lam * (gw.T @ r) - 0.5 * lam**2 * np.einsum("ij,ij->j", gw, g)
         self.s_dyn = np.maximum(0.0, self.s_dyn + llr)
+        self.s_dyn[iv.start.u <= self.cfg.rotor_idle_command] = 0.0
         self._run_dyn = np.where(self.s_dyn > 0, self._run_dyn + 1, 0)
         for i in self.reported:
             self.s_dyn[i] = 0.0
