@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-MODEL = Path(__file__).resolve().parent / "vision" / "models" / "veg_det.onnx"
+from companion.vision.detector import DEFAULT_MODEL as MODEL
 
 
 class DemoCamera:

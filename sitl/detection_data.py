@@ -24,11 +24,11 @@ import cv2
 import numpy as np
 import pybullet as pb
 
+from companion.mission.schema import CLASSES
 from sitl import frames
 from sitl.worlds import make_world
 from sitl.worlds.build import build_world
 
-CLASSES = ("person", "car", "backpack", "cell phone")
 WORLDS = ("maze", "field", "hall")
 #: camera distance ranges to an object (m): a car is seen from further away than a phone
 DISTANCE_M = {"person": (1.5, 9.0), "car": (3.0, 14.0), "backpack": (1.0, 5.0),

@@ -25,9 +25,8 @@ import numpy as np
 
 from companion.bench.results import RESULTS_DIR, print_provenance, print_table, write_result
 from companion.vision.data import shared_data
-from companion.vision.detector import CLASSES, Detector, DetectorConfig
+from companion.vision.detector import CLASSES, DEFAULT_MODEL, Detector, DetectorConfig
 
-MODELS_DIR = Path(__file__).resolve().parent.parent / "vision" / "models"
 HELDOUT_DIR = Path("build/detector_data/heldout")
 HELDOUT_SEEDS = range(1000, 1005)
 PAPER = {"detection_precision": "91.7 %", "detection_fps": "~2 FPS (Pi 4)",
@@ -40,7 +39,7 @@ def _detectors(quick: bool) -> dict:
 
     cfg = DetectorConfig(conf_threshold=0.01)  # the whole PR curve for AP
     out, missing = {}, []
-    ours = MODELS_DIR / "veg_det.onnx"
+    ours = DEFAULT_MODEL
     if ours.is_file():
         out["veg (ours)"] = (Detector.load(ours, cfg=cfg).detect, CLASSES)
     else:

@@ -397,11 +397,10 @@ def _cmd_vision_detect(args: argparse.Namespace) -> int:
 
     import cv2
 
-    from companion.vision.detector import CLASSES, Detector, DetectorConfig
+    from companion.vision.detector import CLASSES, DEFAULT_MODEL, Detector, DetectorConfig
 
     classes = tuple(c.strip() for c in args.classes.split(",")) if args.classes else CLASSES
-    model = Path(args.model) if args.model else \
-        Path(__file__).resolve().parent.parent / "vision" / "models" / "veg_det.onnx"
+    model = Path(args.model) if args.model else DEFAULT_MODEL
     det = Detector.load(model, args.names or None,
                         DetectorConfig(conf_threshold=args.conf, nms_iou=args.nms,
                                        classes=classes))

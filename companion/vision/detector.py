@@ -26,8 +26,10 @@ import cv2
 import numpy as np
 
 from companion.errors import VegError
+from companion.mission.schema import CLASSES  # the mission's classes, VEG_OBJECT_CLASS order
 
-CLASSES = ("person", "car", "backpack", "cell phone")
+#: Veg's own detector, shipped with the package (companion/vision/train_detector.py)
+DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "veg_det.onnx"
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-CLASSES = ("person", "car", "backpack", "cell phone")
+from companion.vision.detector import CLASSES
+
 INPUT_PX = 320
 STRIDE = 16
 SIZE_PRIOR_PX = 64.0

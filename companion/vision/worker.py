@@ -33,7 +33,6 @@ class WorkerSettings:
 
 
 def _run(conn, settings: WorkerSettings) -> None:
-    from companion.link import dialect
     from companion.link.framing import Codec
     from companion.vision.detector import Detector
     from companion.vision.pipeline import CameraPose, VisionPipeline
@@ -49,7 +48,6 @@ def _run(conn, settings: WorkerSettings) -> None:
     pipe = VisionPipeline(Detector.load(settings.model), np.array(settings.k_matrix), faces,
                           log, settings.watch_list, settings.min_confidence)
     codec = Codec(1, 100)  # the vision component (DESIGN.md §3)
-    dialect.load()
     try:
         while True:
             job = conn.recv()

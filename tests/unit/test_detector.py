@@ -11,12 +11,12 @@ import pytest
 
 from companion.errors import VegError
 from companion.vision.data import shared_data
-from companion.vision.detector import Detection, Detector, DetectorConfig
+from companion.vision.detector import DEFAULT_MODEL, Detection, Detector, DetectorConfig
 from companion.vision.evaluate import Sample, average_precision, evaluate, iou, load_yolo
 
 YF = shared_data() / "models" / "yolo-fastest-1.1"
 COCO = shared_data() / "coco128"
-OURS = Path(__file__).resolve().parents[2] / "companion" / "vision" / "models" / "veg_det.onnx"
+OURS = DEFAULT_MODEL
 needs_yf = pytest.mark.skipif(not (YF / "yolo-fastest-1.1.cfg").is_file() or not COCO.is_dir(),
                               reason=f"shared evaluation data absent: {YF}, {COCO}")
 

@@ -12,9 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from companion.vision.detector import DEFAULT_MODEL
 from companion.vision.survlog import LogRow, SurveillanceLog, export, read_rows
 
-OURS = Path(__file__).resolve().parents[2] / "companion" / "vision" / "models" / "veg_det.onnx"
+OURS = DEFAULT_MODEL
 
 
 @pytest.mark.skipif(not OURS.is_file(), reason=f"Veg's detector not trained: {OURS}")
