@@ -85,11 +85,11 @@ EMERGENCY_CLEARANCE_M = 0.5
 def navigator_planner(navigator, clearance_m: float = EMERGENCY_CLEARANCE_M) -> RoutePlanner:
     """A :data:`RoutePlanner` on a :class:`companion.mapping.navigator.Navigator`'s map,
     through space seen free only (a crippled vehicle must not discover a wall): the route
-    with ``clearance_m`` where the corridors allow it, else with the navigator's radius."""
+    keeps ``clearance_m`` where the corridors allow it, the navigator's radius elsewhere."""
 
     def plan(start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
-        wide = navigator.route(start, goal, clearance_m, known_only=True)
-        return wide if wide is not None else navigator.route(start, goal, known_only=True)
+        return navigator.route(start, goal, known_only=True,
+                               prefer_m=max(clearance_m, navigator.prefer_clearance_m))
 
     return plan
 

@@ -128,13 +128,22 @@ class OccupancyGrid:
     def blocked(self, radius_m: float, unknown_is_free: bool = True) -> np.ndarray:
         """Cells the vehicle's centre may not enter: within ``radius_m`` of an occupied cell
         (and unknown cells too, unless ``unknown_is_free``: optimistic planning)."""
-        return inflate(self.occupied() if unknown_is_free else self.occupied() | ~self.known(),
-                       radius_m, self.spec.cell_m)
+        return self.clearance_m(unknown_is_free) <= radius_m + 1e-9
+
+    def clearance_m(self, unknown_is_free: bool = True) -> np.ndarray:
+        """Distance from each cell's centre to the nearest occupied cell's centre [m] (and
+        to the nearest unknown one too, unless ``unknown_is_free``); inf with none."""
+        return clearance(self.occupied() if unknown_is_free else self.occupied() | ~self.known(),
+                         self.spec.cell_m)
+
+
+def clearance(occupied: np.ndarray, cell_m: float) -> np.ndarray:
+    """Distance from each cell's centre to the nearest occupied cell's centre [m] (EDT)."""
+    if not occupied.any():
+        return np.full(occupied.shape, np.inf)
+    return distance_transform_edt(~occupied) * cell_m
 
 
 def inflate(occupied: np.ndarray, radius_m: float, cell_m: float) -> np.ndarray:
     """Cells whose centre lies within ``radius_m`` of an occupied cell's centre (EDT)."""
-    if not occupied.any():
-        return np.zeros_like(occupied, dtype=bool)
-    dist_m = distance_transform_edt(~occupied) * cell_m
-    return dist_m <= radius_m + 1e-9  # 3 * 0.1 is 0.30000000000000004
+    return clearance(occupied, cell_m) <= radius_m + 1e-9  # 3 * 0.1 is 0.30000000000000004

@@ -21,6 +21,11 @@ leg with a reason, which the executor reports. A goal within the inflation radiu
 obstacle (a waypoint drawn next to something the map has only now seen) is moved to the
 nearest free cell within ``goal_snap_m``; ``leg.goal`` is where the leg ends; a start in the
 margin is left by the shortest way out first.
+
+Paths keep ``prefer_clearance_m`` (0.5 m) from obstacles where the corridors allow and the
+navigator's radius (0.35 m) where they do not (planner.clearance_path): a vehicle that loses a
+rotor strays up to ~0.6 m in the first second (``veg bench faults``), and one flying 0.35 m
+from a wall had no room for it.
 """
 
 from __future__ import annotations
@@ -32,13 +37,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.mapping.grid import OccupancyGrid
-from companion.mapping.planner import shortest_path
+from companion.mapping.planner import clearance_path, shortest_path
 from companion.mapping.trajectory import Trajectory, shortcut, supercover, time_path
 
 VEHICLE_RADIUS_M = 0.2  # airframe half-size (SITL's collision box: 0.16 m half-side, 0.226 m
 # half-diagonal; the margin below covers the rest and the tracking error)
 MARGIN_M = 0.15
 UNSEEN_MARGIN_M = 0.4  # stop this far short of the first unseen cell on the path
+PREFERRED_CLEARANCE_M = 0.5  # where the corridors allow (module notes)
 
 
 @dataclass
@@ -59,11 +65,14 @@ class Navigator:
                  radius_m: float = VEHICLE_RADIUS_M + MARGIN_M, replan_hz: float = 1.0,
                  method: str = "astar", switch_gain: float = 0.05,
                  goal_snap_m: float = 0.5, look_ahead_m: float = 0.8,
-                 require_seen: bool = True) -> None:
+                 require_seen: bool = True,
+                 prefer_clearance_m: float = PREFERRED_CLEARANCE_M) -> None:
         self.grid = grid
         self.v_max = v_max_m_s
         self.a_max = a_max_m_s2
         self.radius_m = radius_m
+        self.prefer_clearance_m = prefer_clearance_m
+        self.known_only = False  # plan through cells seen free only (route(known_only=True))
         self.replan_period_s = 1.0 / replan_hz
         self.method = method
         self.switch_gain = switch_gain
@@ -78,9 +87,9 @@ class Navigator:
         self.heading_hint: float | None = None
         self.acc_ff = (0.0, 0.0, 0.0)  # acceleration feed-forward of the last setpoint
         self._next_replan_s = 0.0
-        self._blocked: np.ndarray | None = None
-        self._map_version = -1
+        self._clearance: dict[bool, tuple[int, np.ndarray]] = {}  # known_only -> (version, m)
         self.map_version = 0  # bump after changing the grid (update_map does)
+        self._checked_version = 0  # map version the path was last checked against
 
     # ---- map ----
     def update_map(self, points_ned: np.ndarray, camera_ned: tuple[float, float, float]) -> int:
@@ -89,12 +98,18 @@ class Navigator:
         self.map_version += 1
         return used
 
+    def clearance(self) -> np.ndarray:
+        """Distance from each cell to the nearest obstacle [m] (with ``known_only``, to the
+        nearest unseen cell too), cached until the map changes."""
+        version, dist = self._clearance.get(self.known_only, (-1, None))
+        if version != self.map_version:
+            dist = self.grid.clearance_m(unknown_is_free=not self.known_only)
+            self._clearance[self.known_only] = (self.map_version, dist)
+        return dist
+
     def blocked(self) -> np.ndarray:
-        """The inflated grid (cached until the map changes)."""
-        if self._blocked is None or self._map_version != self.map_version:
-            self._blocked = self.grid.blocked(self.radius_m)
-            self._map_version = self.map_version
-        return self._blocked
+        """The inflated grid: cells within the navigator's radius of an obstacle."""
+        return self.clearance() <= self.radius_m + 1e-9
 
     def why_not_free(self, n: float, e: float) -> str | None:
         """Why the vehicle's centre cannot be at (n, e), or None if it can."""
@@ -133,13 +148,17 @@ class Navigator:
             if why and (what == "goal" or "outside" in why or self.snap(*p) is None):
                 return None, f"{what} {why}", 0.0
         exit_ne = self.snap(*start_ne)
-        blocked = self.blocked()
-        path = shortest_path(blocked, self.grid.cell(*exit_ne), self.grid.cell(*goal_ne),
-                             self.method)
+        dist, blocked = self.clearance(), self.blocked()
+        a, b = self.grid.cell(*exit_ne), self.grid.cell(*goal_ne)
+        wide = self.prefer_clearance_m > self.radius_m
+        path = (clearance_path(dist, a, b, self.radius_m, self.prefer_clearance_m) if wide
+                else shortest_path(blocked, a, b, self.method))
         if path is None:
             return None, f"no path from ({start_ne[0]:.2f}, {start_ne[1]:.2f}) to " \
                          f"({goal_ne[0]:.2f}, {goal_ne[1]:.2f})", 0.0
-        verts = shortcut(path.cells, blocked)
+        verts = (shortcut(path.cells, blocked, dist, self.prefer_clearance_m,
+                          0.5 * self.grid.spec.cell_m) if wide
+                 else shortcut(path.cells, blocked))
         pts = np.array([self.grid.center(int(r), int(c)) for r, c in verts])
         pts[-1] = goal_ne  # the exact end, not the cell centre
         if exit_ne == tuple(start_ne):
@@ -149,24 +168,24 @@ class Navigator:
         return pts, "", (0.0 if exit_ne == tuple(start_ne) else math.dist(start_ne, exit_ne))
 
     def route(self, start_ne: np.ndarray, goal_ne: np.ndarray,
-              clearance_m: float | None = None, known_only: bool = False
-              ) -> np.ndarray | None:
+              clearance_m: float | None = None, known_only: bool = False,
+              prefer_m: float | None = None) -> np.ndarray | None:
         """Collision-free polyline (k, 2) from ``start_ne`` to ``goal_ne`` on the current map,
-        keeping ``clearance_m`` (default: the navigator's radius) from obstacles and, with
+        keeping ``clearance_m`` (default: the navigator's radius) from obstacles, and
+        ``prefer_m`` (default: the navigator's preferred clearance) where there is room; with
         ``known_only``, through cells seen free only (no optimism about unknown space); None
         when there is none (a :data:`companion.fdi.emergency.RoutePlanner`)."""
         start, goal = tuple(map(float, start_ne)), tuple(map(float, goal_ne))
-        radius = self.radius_m if clearance_m is None else clearance_m
-        if radius == self.radius_m and not known_only:
-            return self._plan_xy(start, goal)[0]
-        kept = self.radius_m, self._blocked, self._map_version
-        self.radius_m = radius
-        self._blocked = self.grid.blocked(radius, unknown_is_free=not known_only)
-        self._map_version = self.map_version
+        kept = self.radius_m, self.prefer_clearance_m, self.known_only
+        if clearance_m is not None:
+            self.radius_m = clearance_m
+        if prefer_m is not None:
+            self.prefer_clearance_m = prefer_m
+        self.known_only = known_only
         try:
             return self._plan_xy(start, goal)[0]
         finally:
-            self.radius_m, self._blocked, self._map_version = kept
+            self.radius_m, self.prefer_clearance_m, self.known_only = kept
 
     def reachable(self, start_ne: tuple[float, float], goal_ne: tuple[float, float]
                   ) -> str | None:
@@ -277,8 +296,9 @@ class Navigator:
         """(position, velocity) NED to stream now; None when there is no leg."""
         if self.leg is None:
             return None
-        if now_s >= self._next_replan_s or (self._map_version != self.map_version
-                                            and self._remaining_blocked(self.leg)):
+        changed, self._checked_version = (self._checked_version != self.map_version,
+                                          self.map_version)
+        if now_s >= self._next_replan_s or (changed and self._remaining_blocked(self.leg)):
             self._replan(now_s)
             if self.leg is None:
                 return None

@@ -3,6 +3,12 @@
 8-connected, uniform cost per metre (a diagonal step costs sqrt(2) cells); A* uses the octile
 heuristic, which is admissible, so both return the same cost (tests check it against a
 pure-Python reference). Cells are (row, col) = (north index, east index) of the grid.
+
+:func:`clearance_path` is the navigator's option for flight: the same 8-connected search with
+a cost per metre that grows as a cell comes closer to obstacles than a preferred clearance
+(the inflation cost of ROS navigation's costmaps), so routes keep to corridor centres where
+the corridors allow and still squeeze through narrower places; it runs on
+skimage.graph.MCP_Geometric.
 """
 
 from __future__ import annotations
@@ -12,10 +18,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from skimage.graph import MCP_Geometric
+
 from companion.errors import VegError
 from companion.mapping.native import HeapEntry, library
 
 METHODS = ("dijkstra", "astar")
+#: extra cost per metre at the hard radius, falling quadratically to 0 at the preferred
+#: clearance: a route accepts a detour of up to that factor to stay clear of a wall
+CLEARANCE_WEIGHT = 3.0
 
 
 @dataclass
@@ -97,3 +108,44 @@ def path_cost(cells: np.ndarray) -> float:
     diag = np.minimum(d[:, 0], d[:, 1])
     straight = np.maximum(d[:, 0], d[:, 1]) - diag
     return float(np.sum(straight) + np.sqrt(2.0) * np.sum(diag))
+
+
+def clearance_path(clearance_m: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
+                   radius_m: float, prefer_m: float,
+                   weight: float = CLEARANCE_WEIGHT) -> GridPath | None:
+    """Cheapest 8-connected path that never comes within ``radius_m`` of an obstacle and
+    pays for each metre flown closer than ``prefer_m``.
+
+    Parameters
+    ----------
+    clearance_m
+        2-D distance from each cell to the nearest obstacle [m] (OccupancyGrid.clearance_m).
+    start, goal
+        (row, col) cells.
+    radius_m, prefer_m
+        Hard clearance (cells at or within it are blocked) and preferred clearance [m].
+    weight
+        Cost per metre added at ``radius_m``: cost = 1 + weight ((prefer - d) / (prefer -
+        radius))^2 for radius < d < prefer, 1 beyond.
+
+    Returns
+    -------
+    GridPath or None
+        None when the goal cannot be reached (or start/goal are blocked).
+    """
+    d = np.asarray(clearance_m, dtype=float)
+    if d.ndim != 2:
+        raise VegError(f"planner: the clearance map must be 2-D, got shape {d.shape}")
+    s, g = tuple(map(int, start)), tuple(map(int, goal))
+    _index(s, d.shape, "start"), _index(g, d.shape, "goal")
+    band = max(prefer_m - radius_m, 1e-9)
+    cost = 1.0 + weight * np.clip((prefer_m - d) / band, 0.0, 1.0) ** 2
+    cost[d <= radius_m + 1e-9] = np.inf
+    if not (np.isfinite(cost[s]) and np.isfinite(cost[g])):
+        return None
+    mcp = MCP_Geometric(cost, fully_connected=True)
+    cum, _ = mcp.find_costs([s], [g])
+    if not np.isfinite(cum[g]):
+        return None
+    cells = np.asarray(mcp.traceback(g), dtype=np.int64)
+    return GridPath(cells, path_cost(cells), int(np.isfinite(cum).sum()), "clearance")

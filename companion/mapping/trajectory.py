@@ -3,7 +3,9 @@
 1. Shortcutting: from each kept vertex, jump to the furthest later path cell in line of
    sight on the inflated grid (the "string pulling" of any-angle planning; Botea et al.,
    2004 post-smoothing), checked with a supercover of the segment so no blocked cell is
-   crossed, not even at a corner.
+   crossed, not even at a corner. With a clearance map, a jump must also keep as far from
+   obstacles as the cells it joins (capped at the preferred clearance), so a path planned
+   through corridor centres is not pulled back against the corners.
 2. Timing: a velocity profile along the arc length with |v| <= v_max and |a_t| <= a_max,
    by the forward/backward pass of time-optimal path parameterisation (Bobrow, Dubowsky &
    Gibson, 1985, reduced to point-mass limits): the speed at a corner of turn angle theta is
@@ -52,16 +54,36 @@ def line_of_sight(blocked: np.ndarray, a: tuple[int, int], b: tuple[int, int]) -
     return True
 
 
-def shortcut(cells: np.ndarray, blocked: np.ndarray) -> np.ndarray:
-    """The vertices of the path after string pulling (first and last cell kept)."""
+def keeps_clearance(clearance_m: np.ndarray, a: tuple[int, int], b: tuple[int, int],
+                    prefer_m: float, tol_m: float) -> bool:
+    """Does the segment between cell centres ``a`` and ``b`` stay as far from obstacles as
+    its ends do (less ``tol_m``), or at least ``prefer_m`` away?"""
+    need = min(prefer_m, clearance_m[a], clearance_m[b]) - tol_m
+    rows, cols = clearance_m.shape
+    for r, c in supercover(int(a[0]), int(a[1]), int(b[0]), int(b[1])):
+        if not (0 <= r < rows and 0 <= c < cols) or clearance_m[r, c] < need:
+            return False
+    return True
+
+
+def shortcut(cells: np.ndarray, blocked: np.ndarray, clearance_m: np.ndarray | None = None,
+             prefer_m: float = 0.0, tol_m: float = 0.0) -> np.ndarray:
+    """The vertices of the path after string pulling (first and last cell kept); with
+    ``clearance_m``, jumps that come closer to obstacles than their ends (or ``prefer_m``)
+    are refused (see :func:`keeps_clearance`)."""
     cells = np.asarray(cells)
     if len(cells) <= 2:
         return cells.copy()
+
+    def visible(a: tuple[int, int], b: tuple[int, int]) -> bool:
+        return line_of_sight(blocked, a, b) and (
+            clearance_m is None or keeps_clearance(clearance_m, a, b, prefer_m, tol_m))
+
     out = [0]
     i = 0
     while i < len(cells) - 1:
         j = len(cells) - 1
-        while j > i + 1 and not line_of_sight(blocked, tuple(cells[i]), tuple(cells[j])):
+        while j > i + 1 and not visible(tuple(cells[i]), tuple(cells[j])):
             j -= 1
         out.append(j)
         i = j

@@ -91,3 +91,26 @@ def test_bad_input_names_what_is_wrong():
         shortest_path(np.zeros(10, dtype=bool), (0, 0), (1, 1))
     g[0, 0] = True
     assert shortest_path(g, (0, 0), (5, 5)) is None  # starting inside an obstacle
+
+
+def test_clearance_path_keeps_to_the_middle_and_squeezes_through_a_gap():
+    from companion.mapping.grid import clearance
+    from companion.mapping.planner import clearance_path
+
+    cell = 0.1
+    occ = np.zeros((40, 100), dtype=bool)  # a corridor 4 m wide (rows 0 and 39 are walls)
+    occ[0, :] = occ[-1, :] = True
+    occ[1:17, 50] = occ[23:39, 50] = True  # a wall across it with a 0.6 m gap at rows 17-22
+    dist = clearance(occ, cell)
+    start, goal = (8, 5), (8, 95)  # both near the north wall (0.7 m from it)
+    wide = clearance_path(dist, start, goal, radius_m=0.25, prefer_m=1.0)
+    short = shortest_path(dist <= 0.25 + 1e-9, start, goal)
+    assert wide is not None and short is not None
+    d_wide = dist[wide.cells[:, 0], wide.cells[:, 1]]
+    d_short = dist[short.cells[:, 0], short.cells[:, 1]]
+    assert d_wide.min() > 0.25  # never inside the hard radius: it goes through the gap
+    assert np.median(d_wide) >= 1.0 - 1e-9 > np.median(d_short)  # and keeps off the walls
+    assert wide.cost_cells < 1.5 * short.cost_cells  # at a bounded detour
+    assert clearance_path(dist, start, goal, radius_m=0.35, prefer_m=1.0) is None  # gap shut
+    with pytest.raises(VegError, match="goal"):
+        clearance_path(dist, start, (8, 200), radius_m=0.25, prefer_m=1.0)

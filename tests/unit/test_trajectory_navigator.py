@@ -146,3 +146,26 @@ def test_the_vehicle_waits_at_unseen_space_and_goes_on_once_it_is_seen():
     trace, t_end = _follow(nav, 10.0, 20.0)
     assert nav.done(t_end) and trace[-1][0] == pytest.approx(7.0)
     assert nav.heading_hint is None or abs(nav.heading_hint) < 0.1  # looking north
+
+
+def test_navigator_routes_keep_the_preferred_clearance_where_there_is_room():
+    grid = OccupancyGrid(GridSpec(origin_ne=(0.0, 0.0), size_m=(4.0, 8.0)))
+    grid.logodds[:, :] = -1.0
+    grid.logodds[0, :] = grid.logodds[-1, :] = 3.0  # corridor walls at n = 0 and 4 m
+    grid.logodds[:28, 40] = 3.0  # a wall from the north side to 2.8 m at e = 4 m
+    nav = Navigator(grid, require_seen=False)
+    start, goal = np.array([2.0, 1.0]), np.array([2.0, 7.0])
+    dist = nav.clearance()
+
+    def least_clearance(route):
+        least = np.inf
+        for a, b in itertools.pairwise(route):
+            ca, cb = grid.cell(*a), grid.cell(*b)
+            least = min(least, min(dist[r, c] for r, c in supercover(*ca, *cb)))
+        return least
+
+    wide = nav.route(start, goal)
+    tight = nav.route(start, goal, prefer_m=nav.radius_m)
+    assert least_clearance(wide) >= nav.prefer_clearance_m - 0.1  # round the wall's end
+    assert least_clearance(tight) < nav.prefer_clearance_m - 0.1  # the shortest hugs it
+    assert nav.radius_m == 0.35 and nav.prefer_clearance_m == 0.5  # route() restores them
