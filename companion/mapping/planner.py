@@ -17,7 +17,6 @@ import ctypes
 from dataclasses import dataclass
 
 import numpy as np
-
 from skimage.graph import MCP_Geometric
 
 from companion.errors import VegError
