@@ -18,8 +18,14 @@ AVR_MCU := atmega328p
 # -fshort-enums -mstrict-X -fno-gcse -fno-tree-dominator-opts: -574 B together (measured on
 # this code with avr-gcc 5.4; GCSE and the dominator pass hoist float loads into registers
 # that then spill around the soft-float calls).
+# -fno-move-loop-invariants ... -fno-toplevel-reorder: -690 B together, found by a greedy
+# search over GCC 5.4's optimisation switches (each kept only if it shrank the image); the
+# passes they turn off hoist and copy float values into registers that then spill.
 AVR_OPT := -Os -flto -mcall-prologues -fno-inline -ffunction-sections -fdata-sections \
-  -fshort-enums -mstrict-X -fno-gcse -fno-tree-dominator-opts
+  -fshort-enums -mstrict-X -fno-gcse -fno-tree-dominator-opts \
+  -fno-move-loop-invariants -fno-tree-vrp -fno-tree-copy-prop -fno-rerun-cse-after-loop \
+  -fno-if-conversion -fno-tree-loop-im -fira-algorithm=priority -fmerge-all-constants \
+  -fno-toplevel-reorder
 AVR_CFLAGS := $(CFLAGS_COMMON) -DF_CPU=16000000UL $(AVR_OPT) \
   -include hal/avr/fc_platform_avr.h -Wno-double-promotion -Ihal/avr
 AVR_LDFLAGS := -Wl,--gc-sections -Wl,--relax
