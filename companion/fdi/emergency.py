@@ -88,8 +88,7 @@ def navigator_planner(navigator, clearance_m: float = EMERGENCY_CLEARANCE_M) -> 
     keeps ``clearance_m`` where the corridors allow it, the navigator's radius elsewhere."""
 
     def plan(start: np.ndarray, goal: np.ndarray) -> np.ndarray | None:
-        return navigator.route(start, goal, known_only=True,
-                               prefer_m=max(clearance_m, navigator.prefer_clearance_m))
+        return navigator.route(start, goal, known_only=True, prefer_m=clearance_m)
 
     return plan
 

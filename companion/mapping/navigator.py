@@ -22,10 +22,13 @@ obstacle (a waypoint drawn next to something the map has only now seen) is moved
 nearest free cell within ``goal_snap_m``; ``leg.goal`` is where the leg ends; a start in the
 margin is left by the shortest way out first.
 
-Paths keep ``prefer_clearance_m`` (0.5 m) from obstacles where the corridors allow and the
-navigator's radius (0.35 m) where they do not (planner.clearance_path): a vehicle that loses a
-rotor strays up to ~0.6 m in the first second (``veg bench faults``), and one flying 0.35 m
-from a wall had no room for it.
+With ``prefer_clearance_m`` above the radius, paths keep that distance from obstacles where
+the corridors allow and the radius only where they do not (planner.clearance_path). The
+emergency routes use it (0.5 m: a vehicle that loses a rotor strays up to ~0.6 m in the first
+second, ``veg bench faults``). Mission legs do not by default: with 0.5 m the maze fault
+trials recover 9/10 instead of 8/10, but in 2 of the 20 ``veg bench maze`` flights the map
+built in flight then closed a 0.9 m gap beside an object (path-dependent landmark noise), so
+the default waits for a sturdier map.
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ VEHICLE_RADIUS_M = 0.2  # airframe half-size (SITL's collision box: 0.16 m half-
 # half-diagonal; the margin below covers the rest and the tracking error)
 MARGIN_M = 0.15
 UNSEEN_MARGIN_M = 0.4  # stop this far short of the first unseen cell on the path
-PREFERRED_CLEARANCE_M = 0.5  # where the corridors allow (module notes)
+PREFERRED_CLEARANCE_M = 0.5  # where the corridors allow, for routes that ask (module notes)
 
 
 @dataclass
@@ -66,7 +69,7 @@ class Navigator:
                  method: str = "astar", switch_gain: float = 0.05,
                  goal_snap_m: float = 0.5, look_ahead_m: float = 0.8,
                  require_seen: bool = True,
-                 prefer_clearance_m: float = PREFERRED_CLEARANCE_M) -> None:
+                 prefer_clearance_m: float = VEHICLE_RADIUS_M + MARGIN_M) -> None:
         self.grid = grid
         self.v_max = v_max_m_s
         self.a_max = a_max_m_s2

@@ -7,6 +7,7 @@
  * MAV_AUTOPILOT_PX4, so QGroundControl shows the modes and MAVSDK's Action plugin can set
  * them (README, "Flight modes").
  */
+#include <stddef.h>
 #include <string.h>
 
 #include "fc.h"
@@ -267,6 +268,16 @@ static void handle_param_read(fc_state_t *st, const mavlink_message_t *msg) {
   send_param(st, index);
 }
 
+/* Copy the consecutive float fields FIRST..LAST of a decoded payload struct into the float
+ * array DST (checked at compile time: they must fill it exactly). One memcpy instead of a
+ * copy per field, which costs the AVR ~16 bytes of code per float. */
+#define PAYLOAD_FLOATS(dst, src, type, first, last)                                       \
+  do {                                                                                   \
+    (void)sizeof(char[(offsetof(type, last) + sizeof(float) - offsetof(type, first)) == \
+                      sizeof(dst) ? 1 : -1]);                                            \
+    memcpy((dst), (const uint8_t *)(src) + offsetof(type, first), sizeof(dst));          \
+  } while (0)
+
 /* ---- commands ---- */
 static uint8_t stream_param_for(float msg_id) {
   switch ((int)msg_id) {
@@ -400,7 +411,8 @@ static void handle_command_long(fc_state_t *st, const mavlink_message_t *msg) {
   mavlink_command_long_t c;
   mavlink_msg_command_long_decode(msg, &c);
   if (!for_us(st, c.target_system, c.target_component)) return;
-  float p[7] = {c.param1, c.param2, c.param3, c.param4, c.param5, c.param6, c.param7};
+  float p[7];
+  PAYLOAD_FLOATS(p, &c, mavlink_command_long_t, param1, param7);
   ack(st, c.command, do_command(st, c.command, p), msg);
 }
 
@@ -430,7 +442,12 @@ static void handle_position_target(fc_state_t *st, const mavlink_message_t *msg)
   uint16_t m = t.type_mask;
   uint8_t use_pos = (m & 0x7u) == 0, use_vel = (m & 0x38u) == 0, use_acc = (m & 0x1C0u) == 0;
   uint8_t use_yaw = (m & 0x400u) == 0, use_yaw_rate = (m & 0x800u) == 0;
-  float pos[3] = {t.x, t.y, t.z}, vel[3] = {t.vx, t.vy, t.vz}, acc[3] = {t.afx, t.afy, t.afz};
+  /* x..z, vx..vz, afx..afz are nine consecutive floats of the payload: one copy (field by
+   * field, the AVR spends ~16 bytes of code per float) */
+  float pva[9];
+  PAYLOAD_FLOATS(pva, &t, mavlink_set_position_target_local_ned_t, x, afz);
+  float *pos = pva;
+  const float *vel = pva + 3, *acc = pva + 6;
   uint8_t ok = (t.coordinate_frame == MAV_FRAME_LOCAL_NED ||
                 t.coordinate_frame == MAV_FRAME_LOCAL_OFFSET_NED) &&
                (use_pos || use_vel) && !(m & 0x200u) /* force setpoints: unsupported */ &&
@@ -446,9 +463,9 @@ static void handle_position_target(fc_state_t *st, const mavlink_message_t *msg)
   fc_target_t *tg = &st->target;
   if (t.coordinate_frame == MAV_FRAME_LOCAL_OFFSET_NED && use_pos)
     for (int i = 0; i < 3; i++) pos[i] += st->est.pos[i];
-  if (use_pos) memcpy(tg->pos, pos, sizeof(pos));
-  memcpy(tg->vel, use_vel ? vel : (const float[3]){0, 0, 0}, sizeof(vel));
-  memcpy(tg->acc, use_acc ? acc : (const float[3]){0, 0, 0}, sizeof(acc));
+  if (use_pos) memcpy(tg->pos, pos, sizeof(tg->pos));
+  memcpy(tg->vel, use_vel ? vel : (const float[3]){0, 0, 0}, sizeof(tg->vel));
+  memcpy(tg->acc, use_acc ? acc : (const float[3]){0, 0, 0}, sizeof(tg->acc));
   tg->use_pos_xy = tg->use_pos_z = use_pos;
   tg->use_vel = use_vel;
   tg->use_acc = use_acc;
@@ -465,7 +482,9 @@ static void handle_position_target(fc_state_t *st, const mavlink_message_t *msg)
 static void handle_vision(fc_state_t *st, const mavlink_message_t *msg) {
   mavlink_vision_position_estimate_t v;
   mavlink_msg_vision_position_estimate_decode(msg, &v);
-  float pos[3] = {v.x, v.y, v.z};
+  float pos_att[5]; /* x, y, z, roll, pitch */
+  PAYLOAD_FLOATS(pos_att, &v, mavlink_vision_position_estimate_t, x, pitch);
+  const float *pos = pos_att;
   /* stale, future or uncertain estimates are refused rather than used as fresh */
   /* the companion stamps in FC time (TIMESYNC): its low 32 bits are our clock */
   fc_time_t stamp = v.usec ? (fc_time_t)v.usec : st->now_us;
@@ -476,8 +495,7 @@ static void handle_vision(fc_state_t *st, const mavlink_message_t *msg) {
     st->counters.bad_vision++;
     return;
   }
-  float att[2] = {v.roll, v.pitch};
-  fc_estimator_vision(st, stamp, pos, att, v.yaw, v.reset_counter);
+  fc_estimator_vision(st, stamp, pos, pos_att + 3, v.yaw, v.reset_counter);
 }
 
 static void handle_manual(fc_state_t *st, const mavlink_message_t *msg) {
