@@ -99,8 +99,7 @@ typedef struct {
 typedef struct {
   float pid_int[3];
   float tau_est[3]; /* delivered torque, via the motor lag model (LQR observer) */
-  float z_int;
-  float xy_int[2];
+  float vel_int[3]; /* velocity-loop integrals, north, east, down [m/s2] */
   float tilt_deg, tan_tilt; /* cached tan(TILT_MAX_DEG) */
   uint8_t pos_div;          /* position loop decimation counter */
 } fc_control_t;

@@ -47,40 +47,42 @@ static void limit_xy(float *x, float *y, float lim) {
   }
 }
 
+/* The position-loop gains of axis i (0, 1 north and east, 2 down): Kp, Kd, Ki, consecutive
+ * entries of the parameter table. */
+typedef char fc_pos_gains_are_consecutive[
+    (FC_P_POS_KD == FC_P_POS_KP + 1 && FC_P_POS_KI == FC_P_POS_KP + 2 &&
+     FC_P_Z_KD == FC_P_Z_KP + 1 && FC_P_Z_KI == FC_P_Z_KP + 2) ? 1 : -1];
+static const float *pos_gains(const fc_state_t *st, uint8_t i) {
+  return &st->params.value[i < 2 ? FC_P_POS_KP : FC_P_Z_KP];
+}
+
 void fc_position_control(fc_state_t *st, float dt) {
   const fc_estimator_t *e = &st->est;
   const fc_target_t *t = &st->target;
-  float kp = FC_PARAM(st, POS_KP), kd = FC_PARAM(st, POS_KD), ki = FC_PARAM(st, POS_KI);
-  float zkp = FC_PARAM(st, Z_KP), zkd = FC_PARAM(st, Z_KD), zki = FC_PARAM(st, Z_KI);
   float mass = FC_PARAM(st, MASS_KG);
   float v_des[3], acc[3];
   /* Cascaded form of the PD law: v_des = v_ff + (Kp/Kd) e_p, limited, then a = Kd (v_des - v);
    * unlimited it equals a = Kp e_p + Kd (v_ff - v). */
-  for (int i = 0; i < 3; i++) {
+  for (uint8_t i = 0; i < 3; i++) {
+    const float *k = pos_gains(st, i);
     float vff = t->use_vel ? t->vel[i] : 0.0f;
     uint8_t use_pos = i < 2 ? t->use_pos_xy : t->use_pos_z;
     float ep = use_pos ? t->pos[i] - e->pos[i] : 0.0f;
-    float ratio = i < 2 ? (kd > 0 ? kp / kd : 0) : (zkd > 0 ? zkp / zkd : 0);
-    v_des[i] = vff + ratio * ep;
+    v_des[i] = vff + (k[1] > 0.0f ? k[0] / k[1] : 0.0f) * ep;
   }
   limit_xy(&v_des[0], &v_des[1], FC_PARAM(st, POS_VEL_MAX));
-  v_des[2] = fc_clampf(v_des[2], -FC_PARAM(st, Z_VEL_MAX), FC_PARAM(st, Z_VEL_MAX));
-  /* integral of the velocity error (PX4's velocity-loop I): removes hover-thrust, wind and
-   * attitude-bias offsets without winding up on position steps */
-  for (int i = 0; i < 2; i++) {
-    if (ki > 0.0f)
-      st->ctl.xy_int[i] = fc_clampf(st->ctl.xy_int[i] + ki * (v_des[i] - e->vel[i]) * dt, -2.0f, 2.0f);
+  float z_vel_max = FC_PARAM(st, Z_VEL_MAX);
+  v_des[2] = fc_clampf(v_des[2], -z_vel_max, z_vel_max);
+  for (uint8_t i = 0; i < 3; i++) {
+    const float *k = pos_gains(st, i);
+    float ev = v_des[i] - e->vel[i];
+    /* integral of the velocity error (PX4's velocity-loop I): removes hover-thrust, wind and
+     * attitude-bias offsets without winding up on position steps */
+    float lim = i < 2 ? 2.0f : 0.3f * FC_G;
+    float *integ = &st->ctl.vel_int[i];
+    if (k[2] > 0.0f) *integ = fc_clampf(*integ + k[2] * ev * dt, -lim, lim);
+    acc[i] = k[1] * ev + (t->use_acc ? t->acc[i] : 0.0f) + *integ;
   }
-  if (zki > 0.0f)
-    st->ctl.z_int = fc_clampf(st->ctl.z_int + zki * (v_des[2] - e->vel[2]) * dt, -0.3f * FC_G,
-                              0.3f * FC_G);
-  for (int i = 0; i < 3; i++) {
-    float k = i < 2 ? kd : zkd;
-    acc[i] = k * (v_des[i] - e->vel[i]) + (t->use_acc ? t->acc[i] : 0.0f);
-  }
-  acc[0] += st->ctl.xy_int[0];
-  acc[1] += st->ctl.xy_int[1];
-  acc[2] += st->ctl.z_int;
   /* never ask for less than 20 % of hover thrust, nor more than 90 % of g upwards */
   acc[2] = fc_clampf(acc[2], -0.9f * FC_G, 0.8f * FC_G);
   if (st->ctl.tilt_deg != FC_PARAM(st, TILT_MAX_DEG)) { /* tanf only when the param changes */
@@ -91,14 +93,16 @@ void fc_position_control(fc_state_t *st, float dt) {
    * m (a - g e3), so its tilt is atan(|a_xy| / (g - a_z)). Limiting a_xy to g tan(tilt) let
    * a descent (a_z up to 0.8 g) with a lateral step ask for 74 deg and tumble the vehicle. */
   limit_xy(&acc[0], &acc[1], st->ctl.tan_tilt * (FC_G - acc[2]));
-  float f[3] = {mass * acc[0], mass * acc[1], mass * (acc[2] - FC_G)};
+  acc[2] -= FC_G;
+  float f[3];
+  for (uint8_t i = 0; i < 3; i++) f[i] = mass * acc[i];
   float yaw = st->yaw_free ? fc_quat_yaw(&e->q) : (t->use_yaw ? t->yaw : st->hold_yaw);
   attitude_from_thrust(f, yaw, &st->q_sp);
   st->yaw_rate_sp = (t->use_yaw_rate && !st->yaw_free) ? t->yaw_rate : 0.0f;
   /* collective: the part of F along the current thrust axis (PX4's projection) */
   float zb_now[3];
   fc_quat_zaxis(&e->q, zb_now);
-  float thrust = -(f[0] * zb_now[0] + f[1] * zb_now[1] + f[2] * zb_now[2]);
+  float thrust = -fc_dot(f, zb_now, 3);
   st->thrust_sp_n = fc_clampf(thrust, 0.0f, 4.0f * FC_AF_T_MAX_N);
 }
 

@@ -96,10 +96,14 @@ static void set_target_pos(fc_state_t *st, const float pos[3], float yaw) {
   t->use_yaw_rate = 0;
 }
 
+/* Hold the hold point and heading (a function of its own: each inline copy of the call
+ * costs the AVR ~25 bytes of argument loads). */
+static void hold_target(fc_state_t *st) { set_target_pos(st, st->hold_pos, st->hold_yaw); }
+
 /* Descend at `speed` holding xy if there is a position estimate, level attitude if not. */
 static void descend(fc_state_t *st, float speed) {
   fc_target_t *t = &st->target;
-  set_target_pos(st, st->hold_pos, st->hold_yaw);
+  hold_target(st);
   t->use_pos_z = 0;
   t->use_vel = 1;
   t->vel[2] = speed;
@@ -158,12 +162,21 @@ static void landed_detector(fc_state_t *st) {
   }
 }
 
-static void stick_attitude(fc_state_t *st) {
+/* The yaw stick turns the held heading at up to 1.5 rad/s. */
+static void stick_yaw(fc_state_t *st) {
+  st->hold_yaw = fc_wrap_pi(st->hold_yaw + st->stick[3] * (1.5f / FC_LOOP_HZ));
+}
+
+/* Throttle stick -> climb rate [m/s, NED: negative up]: centre holds, full up Z_VEL_MAX. */
+static float stick_climb(const fc_state_t *st) {
+  return (0.5f - st->stick[2]) * 2.0f * FC_PARAM(st, Z_VEL_MAX);
+}
+
+static void stick_attitude(fc_state_t *st, uint8_t fresh) {
   float tilt = FC_PARAM(st, TILT_MAX_DEG) * FC_DEG2RAD;
-  uint8_t fresh = FC_ELAPSED(st->now_us, st->stick_t_us) < STICK_TIMEOUT_US;
   float roll = fresh ? st->stick[1] * tilt : 0.0f;
   float pitch = fresh ? -st->stick[0] * tilt : 0.0f; /* stick forward = nose down */
-  st->hold_yaw = fc_wrap_pi(st->hold_yaw + (fresh ? st->stick[3] : 0.0f) * 1.5f / FC_LOOP_HZ);
+  if (fresh) stick_yaw(st);
   fc_quat_from_euler(roll, pitch, st->hold_yaw, &st->q_sp);
   st->yaw_rate_sp = 0.0f;
 }
@@ -176,17 +189,15 @@ static uint8_t mode_setpoints(fc_state_t *st) {
   uint8_t fresh_stick = FC_ELAPSED(st->now_us, st->stick_t_us) < STICK_TIMEOUT_US;
   switch ((fc_mode_t)st->mode) {
     case FC_MODE_STABILIZED:
-      stick_attitude(st);
+      stick_attitude(st, fresh_stick);
       st->thrust_sp_n = (fresh_stick ? st->stick[2] : 0.5f) * 2.0f * hover;
       return 0;
-    case FC_MODE_ALTCTL: {
-      float climb = fresh_stick ? (st->stick[2] - 0.5f) * 2.0f * FC_PARAM(st, Z_VEL_MAX) : 0.0f;
-      st->hold_pos[2] -= climb / FC_LOOP_HZ;
-      set_target_pos(st, st->hold_pos, st->hold_yaw);
+    case FC_MODE_ALTCTL:
+      if (fresh_stick) st->hold_pos[2] += stick_climb(st) * (1.0f / FC_LOOP_HZ);
+      hold_target(st);
       t->use_pos_xy = 0;
       t->use_vel = 1;
       return 1;
-    }
     case FC_MODE_POSCTL: {
       float v = FC_PARAM(st, POS_VEL_MAX);
       if (fresh_stick) {
@@ -194,10 +205,10 @@ static uint8_t mode_setpoints(fc_state_t *st) {
         float fwd = st->stick[0] * v, right = st->stick[1] * v;
         st->hold_pos[0] += (c * fwd - s * right) / FC_LOOP_HZ;
         st->hold_pos[1] += (s * fwd + c * right) / FC_LOOP_HZ;
-        st->hold_pos[2] -= (st->stick[2] - 0.5f) * 2.0f * FC_PARAM(st, Z_VEL_MAX) / FC_LOOP_HZ;
-        st->hold_yaw = fc_wrap_pi(st->hold_yaw + st->stick[3] * 1.5f / FC_LOOP_HZ);
+        st->hold_pos[2] += stick_climb(st) * (1.0f / FC_LOOP_HZ);
+        stick_yaw(st);
       }
-      set_target_pos(st, st->hold_pos, st->hold_yaw);
+      hold_target(st);
       return 1;
     }
     case FC_MODE_OFFBOARD:
@@ -205,28 +216,27 @@ static uint8_t mode_setpoints(fc_state_t *st) {
       if (FC_ELAPSED(st->now_us, t->t_us) > TARGET_TIMEOUT_US) {
         /* no fresh target: hold where we are (PX4 falls back to hold too) */
         fc_set_mode(st, FC_MODE_HOLD);
-        set_target_pos(st, st->hold_pos, st->hold_yaw);
+        hold_target(st);
       }
       return 1;
     case FC_MODE_HOLD:
-      set_target_pos(st, st->hold_pos, st->hold_yaw);
+      hold_target(st);
       return 1;
     case FC_MODE_TAKEOFF: {
       /* climb from the altitude the mode was entered at (hold_pos z) at TKO_SPEED */
       float speed = FC_PARAM(st, TKO_SPEED);
       float z = st->hold_pos[2] - speed * (float)(st->now_us - st->mode_t_us) * 1e-6f;
       uint8_t ramping = z > st->takeoff_alt_m;
-      float p[3] = {st->hold_pos[0], st->hold_pos[1], ramping ? z : st->takeoff_alt_m};
-      set_target_pos(st, p, st->hold_yaw);
+      hold_target(st);
+      t->pos[2] = ramping ? z : st->takeoff_alt_m;
       t->use_vel = 1;
       t->vel[2] = ramping ? -speed : 0.0f;
       if (!ramping && fc_absf(st->est.pos[2] - st->takeoff_alt_m) < 0.1f) {
-        /* hold the takeoff point, not wherever the climb drifted to */
-        float keep[3] = {st->hold_pos[0], st->hold_pos[1], st->takeoff_alt_m};
-        float yaw = st->hold_yaw;
+        /* hold the takeoff point, not wherever the climb drifted to: the mode change
+         * captures the current position and heading, the target (that point) replaces it */
         fc_set_mode(st, FC_MODE_HOLD);
-        memcpy(st->hold_pos, keep, sizeof(keep));
-        st->hold_yaw = yaw;
+        memcpy(st->hold_pos, t->pos, sizeof(st->hold_pos));
+        st->hold_yaw = t->yaw;
       }
       return 1;
     }
@@ -244,8 +254,8 @@ static uint8_t mode_setpoints(fc_state_t *st) {
       descend(st, FC_PARAM(st, ML_DESC_SPD));
       return 1;
     case FC_MODE_RTL: {
-      float p[3] = {st->home[0], st->home[1], st->hold_pos[2]};
-      set_target_pos(st, p, st->hold_yaw);
+      hold_target(st);
+      memcpy(t->pos, st->home, 2 * sizeof(float)); /* home's north and east, held altitude */
       float dx = st->est.pos[0] - st->home[0], dy = st->est.pos[1] - st->home[1];
       if (dx * dx + dy * dy < 0.09f) fc_set_mode(st, FC_MODE_LAND);
       return 1;

@@ -131,3 +131,5 @@ int fc_params_deserialize(fc_params_t *p, const uint8_t in[FC_PARAM_STORE_BYTES]
   }
   return 0;
 }
+
+float fc_param_value(const fc_params_t *p, uint8_t index) { return p->value[index]; }

@@ -105,6 +105,11 @@ uint8_t fc_params_blob_byte(const fc_params_t *p, uint16_t i);
  * Values out of the current ranges are reset to defaults (a table from another version). */
 int fc_params_deserialize(fc_params_t *p, const uint8_t in[FC_PARAM_STORE_BYTES]);
 
-#define FC_PARAM(st, name) ((st)->params.value[FC_P_##name])
+/* A parameter's value. Through a function, not an inline array read: on the AVR the state
+ * sits at a fixed address and an inline read costs four 4-byte LDS per use; the call costs
+ * one LDI and one CALL and leaves the value where the next float operation wants it
+ * (-250 B of flash over the core's 42 reads). */
+float fc_param_value(const fc_params_t *p, uint8_t index);
+#define FC_PARAM(st, name) fc_param_value(&(st)->params, FC_P_##name)
 
 #endif
