@@ -78,7 +78,7 @@ void fc_step(fc_state_t *st, const fc_inputs_t *in, fc_outputs_t *out) {
   }
   for (int i = 0; i < FC_MOTORS; i++) {
     out->motor[i] = st->motor_u[i];
-    out->pwm_us[i] = (uint16_t)(1000.0f + 1000.0f * st->motor_u[i]);
+    out->pwm_us[i] = fc_pwm_us(st->motor_u[i]);
   }
   out->armed = st->armed;
   out->params_dirty = st->params_dirty;

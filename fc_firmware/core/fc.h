@@ -236,6 +236,8 @@ void fc_estimator_step(fc_state_t *st, const fc_inputs_t *in, float dt);
 void fc_estimator_vision(fc_state_t *st, fc_time_t stamp_us, const float pos[3],
                          const float att[2], float yaw, uint8_t reset_counter);
 float fc_estimator_baro_alt_m(float pa);
+/* A vision estimate arrived within VIS_TIMEOUT_S. */
+uint8_t fc_vision_fresh(const fc_state_t *st);
 
 void fc_control_reset(fc_state_t *st);
 /* Position loop: setpoint -> attitude setpoint + collective (st->q_sp, st->thrust_sp_n). */
@@ -244,6 +246,8 @@ void fc_position_control(fc_state_t *st, float dt);
 void fc_attitude_control(fc_state_t *st, float dt);
 /* Mixer: collective + torques -> motor thrusts and commands, with saturation priority. */
 void fc_mix(fc_state_t *st);
+/* Normalised rotor-speed command 0..1 -> ESC pulse 1000..2000 us. */
+uint16_t fc_pwm_us(float u);
 /* Update the delivered-torque observer from the mixer output (after fc_mix). */
 void fc_control_observe(fc_state_t *st, float dt);
 
@@ -254,6 +258,8 @@ float fc_lqr_axis(const float k[3], float err, float rate_err, float tau_est);
 
 void fc_modes_step(fc_state_t *st, const fc_inputs_t *in, float dt);
 void fc_set_mode(fc_state_t *st, fc_mode_t mode);
+/* The mode flies on the position estimate (needs vision). */
+uint8_t fc_mode_needs_position(uint8_t mode);
 /* FC_TEXT_NONE when arming is allowed, otherwise the FC_TEXT_ARM_* reason. */
 uint8_t fc_arm_check(const fc_state_t *st, fc_mode_t mode);
 void fc_arm(fc_state_t *st, uint8_t arm);

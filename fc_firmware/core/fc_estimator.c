@@ -21,6 +21,11 @@
 
 float fc_estimator_baro_alt_m(float pa) { return (101325.0f - pa) * BARO_M_PER_PA; }
 
+uint8_t fc_vision_fresh(const fc_state_t *st) {
+  return st->est.vision_seen &&
+         FC_ELAPSED(st->now_us, st->est.vision_t_us) < FC_SEC_US(FC_PARAM(st, VIS_TIMEOUT_S));
+}
+
 void fc_estimator_reset(fc_state_t *st) {
   fc_estimator_t *e = &st->est;
   memset(e, 0, sizeof(*e));
@@ -135,9 +140,7 @@ static void baro_step(fc_state_t *st, const fc_inputs_t *in) {
     e->baro_init = 1;
   }
   float z_baro = -(alt - e->baro_alt0_m) - e->baro_bias_m;
-  uint8_t vision_ok = e->vision_seen && FC_ELAPSED(st->now_us, e->vision_t_us) <
-                                            FC_SEC_US(FC_PARAM(st, VIS_TIMEOUT_S));
-  if (vision_ok) {
+  if (fc_vision_fresh(st)) {
     /* vision owns z; the baro's offset follows it so a later vision loss does not jump */
     e->baro_bias_m += BARO_BIAS_K * (z_baro - e->pos[2]);
     e->baro_sync = 1;

@@ -191,19 +191,12 @@ static int mode_from_px4(uint8_t main_mode, uint8_t sub_mode) {
   }
 }
 
-static uint8_t vision_fresh(const fc_state_t *st) {
-  return st->est.vision_seen &&
-         FC_ELAPSED(st->now_us, st->est.vision_t_us) < FC_SEC_US(FC_PARAM(st, VIS_TIMEOUT_S));
-}
-
 static uint8_t request_mode(fc_state_t *st, int mode) {
   if (mode < 0) return MAV_RESULT_UNSUPPORTED;
   if (st->mode == FC_MODE_MOTOR_LOSS && st->armed && mode != FC_MODE_MOTOR_LOSS)
     return MAV_RESULT_DENIED;
-  uint8_t needs_pos = mode == FC_MODE_POSCTL || mode == FC_MODE_OFFBOARD ||
-                      mode == FC_MODE_MISSION || mode == FC_MODE_HOLD ||
-                      mode == FC_MODE_TAKEOFF || mode == FC_MODE_RTL;
-  if (st->armed && needs_pos && !vision_fresh(st)) return MAV_RESULT_DENIED;
+  if (st->armed && fc_mode_needs_position((uint8_t)mode) && !fc_vision_fresh(st))
+    return MAV_RESULT_DENIED;
   if ((mode == FC_MODE_OFFBOARD || mode == FC_MODE_MISSION) && st->armed &&
       FC_ELAPSED(st->now_us, st->target.t_us) > 500000u)
     return MAV_RESULT_DENIED; /* PX4: offboard needs a live setpoint stream first */
@@ -268,14 +261,15 @@ static void handle_param_read(fc_state_t *st, const mavlink_message_t *msg) {
   send_param(st, index);
 }
 
-/* Copy the consecutive float fields FIRST..LAST of a decoded payload struct into the float
- * array DST (checked at compile time: they must fill it exactly). One memcpy instead of a
- * copy per field, which costs the AVR ~16 bytes of code per float. */
-#define PAYLOAD_FLOATS(dst, src, type, first, last)                                       \
-  do {                                                                                   \
-    (void)sizeof(char[(offsetof(type, last) + sizeof(float) - offsetof(type, first)) == \
-                      sizeof(dst) ? 1 : -1]);                                            \
-    memcpy((dst), (const uint8_t *)(src) + offsetof(type, first), sizeof(dst));          \
+/* Copy the consecutive float fields FIRST..LAST of a decoded payload struct to the start of
+ * the float array DST (checked at compile time: they must fit). One memcpy instead of a copy
+ * per field, which costs the AVR ~16 bytes of code per float. */
+#define PAYLOAD_SPAN(type, first, last) (offsetof(type, last) + sizeof(float) - offsetof(type, first))
+#define PAYLOAD_FLOATS(dst, src, type, first, last)                                      \
+  do {                                                                                  \
+    (void)sizeof(char[PAYLOAD_SPAN(type, first, last) <= sizeof(dst) ? 1 : -1]);        \
+    memcpy((dst), (const uint8_t *)(src) + offsetof(type, first),                       \
+           PAYLOAD_SPAN(type, first, last));                                            \
   } while (0)
 
 /* ---- commands ---- */
@@ -420,7 +414,11 @@ static void handle_command_int(fc_state_t *st, const mavlink_message_t *msg) {
   mavlink_command_int_t c;
   mavlink_msg_command_int_decode(msg, &c);
   if (!for_us(st, c.target_system, c.target_component)) return;
-  float p[7] = {c.param1, c.param2, c.param3, c.param4, (float)c.x, (float)c.y, c.z};
+  float p[7];
+  PAYLOAD_FLOATS(p, &c, mavlink_command_int_t, param1, param4); /* p[0..3]: the header */
+  p[4] = (float)c.x;
+  p[5] = (float)c.y;
+  p[6] = c.z;
   ack(st, c.command, do_command(st, c.command, p), msg);
 }
 
@@ -565,7 +563,16 @@ void fc_mavlink_handle_byte(fc_state_t *st, uint8_t byte) {
 /* ---- telemetry ---- */
 enum { S_IMU, S_ATT, S_POS, S_MOT, S_SYS, S_HB, S_COUNT };
 
-static uint8_t due(fc_state_t *st, uint8_t s, float hz, float dt) {
+/* The streams' rates are consecutive parameters, in the order of the S_ streams. */
+typedef char fc_stream_rates_are_consecutive[
+    (FC_P_SR_ATT_HZ == FC_P_SR_IMU_HZ + S_ATT && FC_P_SR_POS_HZ == FC_P_SR_IMU_HZ + S_POS &&
+     FC_P_SR_MOT_HZ == FC_P_SR_IMU_HZ + S_MOT && FC_P_SR_SYS_HZ == FC_P_SR_IMU_HZ + S_SYS) ? 1 : -1];
+
+/* Is stream s due this step? Heartbeat at 1 Hz; the S_SYS stream sends SYS_STATUS,
+ * BATTERY_STATUS and EXTENDED_SYS_STATE in turn, so it runs at 3 x SR_SYS_HZ. */
+static uint8_t due(fc_state_t *st, uint8_t s, float dt) {
+  float hz = s == S_HB ? 1.0f : fc_param_value(&st->params, (uint8_t)(FC_P_SR_IMU_HZ + s));
+  if (s == S_SYS) hz *= 3.0f;
   if (!(hz > 0.0f)) return 0;
   /* sched counts periods (dt * hz per step): a multiply instead of a division */
   st->sched_s[s] += dt * hz;
@@ -617,7 +624,7 @@ static void send_sys(fc_state_t *st) {
                                                           * whenever armed (common.xml) */
     if (st->failsafe & FC_FS_IMU_LOST)
       healthy &= ~(uint32_t)(MAV_SYS_STATUS_SENSOR_3D_GYRO | MAV_SYS_STATUS_SENSOR_3D_ACCEL);
-    if (!vision_fresh(st)) healthy &= ~(uint32_t)MAV_SYS_STATUS_SENSOR_VISION_POSITION;
+    if (!fc_vision_fresh(st)) healthy &= ~(uint32_t)MAV_SYS_STATUS_SENSOR_VISION_POSITION;
     if (st->failsafe & FC_FS_BATTERY_LOW) healthy &= ~(uint32_t)MAV_SYS_STATUS_SENSOR_BATTERY;
     if (st->lost_motor >= 0) healthy &= ~(uint32_t)MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS;
     m.sys.onboard_control_sensors_present = sensors;
@@ -663,7 +670,7 @@ void fc_mavlink_telemetry(fc_state_t *st, const fc_inputs_t *in, float dt) {
     }
     st->imu_n++;
   }
-  if (due(st, S_HB, 1.0f, dt)) send_heartbeat(st);
+  if (due(st, S_HB, dt)) send_heartbeat(st);
   union {
     mavlink_highres_imu_t imu;
     mavlink_attitude_t att;
@@ -672,7 +679,7 @@ void fc_mavlink_telemetry(fc_state_t *st, const fc_inputs_t *in, float dt) {
     mavlink_servo_output_raw_t servo;
     mavlink_esc_status_t esc;
   } m;
-  if (due(st, S_IMU, FC_PARAM(st, SR_IMU_HZ), dt) && st->imu_n) {
+  if (due(st, S_IMU, dt) && st->imu_n) {
     /* the mean over the interval: what a VIO preintegrator wants at a lower rate */
     memset(&m, 0, sizeof(m));
     float inv_n = 1.0f / (float)st->imu_n;
@@ -687,7 +694,7 @@ void fc_mavlink_telemetry(fc_state_t *st, const fc_inputs_t *in, float dt) {
     memset(st->imu_sum, 0, sizeof(st->imu_sum));
     st->imu_n = 0;
   }
-  if (due(st, S_ATT, FC_PARAM(st, SR_ATT_HZ), dt)) {
+  if (due(st, S_ATT, dt)) {
     const float *w = st->est.rate_rad_s;
     m.att.time_boot_ms = t_ms;
     fc_quat_to_euler(&st->est.q, &m.att.roll, &m.att.pitch, &m.att.yaw);
@@ -699,18 +706,18 @@ void fc_mavlink_telemetry(fc_state_t *st, const fc_inputs_t *in, float dt) {
     memcpy(&m.attq.rollspeed, w, 3 * sizeof(float));
     SEND(st, ATTITUDE_QUATERNION, &m.attq);
   }
-  if (due(st, S_POS, FC_PARAM(st, SR_POS_HZ), dt)) {
+  if (due(st, S_POS, dt)) {
     m.pos.time_boot_ms = t_ms;
     memcpy(&m.pos.x, st->est.pos, 3 * sizeof(float));
     memcpy(&m.pos.vx, st->est.vel, 3 * sizeof(float));
     SEND(st, LOCAL_POSITION_NED, &m.pos);
   }
-  if (due(st, S_MOT, FC_PARAM(st, SR_MOT_HZ), dt)) {
+  if (due(st, S_MOT, dt)) {
     memset(&m, 0, sizeof(m));
     m.servo.time_usec = (uint32_t)st->now_us;
     uint16_t *pwm = &m.servo.servo1_raw; /* servo1..servo8 are consecutive on the wire */
     for (uint8_t i = 0; i < FC_MOTORS; i++)
-      pwm[i] = st->armed ? (uint16_t)(1000.0f + 1000.0f * st->motor_u[i]) : 1000u;
+      pwm[i] = st->armed ? fc_pwm_us(st->motor_u[i]) : 1000u;
     SEND(st, SERVO_OUTPUT_RAW, &m.servo);
     if (st->esc_rpm_ok) {
       memset(&m, 0, sizeof(m));
@@ -723,7 +730,7 @@ void fc_mavlink_telemetry(fc_state_t *st, const fc_inputs_t *in, float dt) {
       SEND(st, ESC_STATUS, &m.esc);
     }
   }
-  if (due(st, S_SYS, 3.0f * FC_PARAM(st, SR_SYS_HZ), dt)) send_sys(st);
+  if (due(st, S_SYS, dt)) send_sys(st);
   /* parameter list: a few per step, only while the ring has room for them */
   for (uint8_t k = 0; k < 4 && st->param_send_index < FC_PARAM_COUNT; k++) {
     if (ring_free(&st->tx) < 40u) break;

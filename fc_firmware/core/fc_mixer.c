@@ -8,6 +8,8 @@
  * along -z, so tau_x = -sum y_i T_i, tau_y = sum x_i T_i, tau_z = sum s_i (km/kf) T_i with
  * s = +1 for counter-clockwise rotors (their drag torque turns the body clockwise, +yaw).
  */
+#include <string.h>
+
 #include "fc.h"
 
 #define D FC_AF_ARM_XY_M
@@ -40,7 +42,8 @@ static void delivered(fc_state_t *st, const float t[FC_MOTORS]) {
  * so that rotor k's share is exactly zero, which is the three-rotor solution of
  * [sum T; tau_x; tau_y] with yaw left free. */
 static void mix(fc_state_t *st, float t[FC_MOTORS], int8_t lost) {
-  float tau[3] = {st->torque_cmd[0], st->torque_cmd[1], st->torque_cmd[2]};
+  float tau[3];
+  memcpy(tau, st->torque_cmd, sizeof(tau));
   float rp[FC_MOTORS], yw[FC_MOTORS];
   if (lost >= 0) {
     /* Three rotors can only push: the rotor opposite the lost one gives
@@ -108,3 +111,5 @@ void fc_mix(fc_state_t *st) {
   }
   if (st->mixer_saturated) st->sat_steps++;
 }
+
+uint16_t fc_pwm_us(float u) { return (uint16_t)(1000.0f + 1000.0f * u); }

@@ -17,14 +17,9 @@
 #define MAV_SEVERITY_WARNING 4
 #define MAV_SEVERITY_INFO 6
 
-static uint8_t needs_position(fc_mode_t m) {
+uint8_t fc_mode_needs_position(uint8_t m) {
   return m == FC_MODE_POSCTL || m == FC_MODE_OFFBOARD || m == FC_MODE_MISSION ||
          m == FC_MODE_HOLD || m == FC_MODE_TAKEOFF || m == FC_MODE_RTL;
-}
-
-static uint8_t vision_valid(const fc_state_t *st) {
-  return st->est.vision_seen &&
-         FC_ELAPSED(st->now_us, st->est.vision_t_us) < FC_SEC_US(FC_PARAM(st, VIS_TIMEOUT_S));
 }
 
 static float yaw_now(const fc_state_t *st) {
@@ -60,7 +55,7 @@ uint8_t fc_arm_check(const fc_state_t *st, fc_mode_t mode) {
   float tilt_max = FC_PARAM(st, ARM_TILT_DEG) * FC_DEG2RAD;
   if (fc_absf(r) > tilt_max || fc_absf(p) > tilt_max) return FC_TEXT_ARM_TILT;
   if (st->battery_v > 1.0f && st->battery_v < FC_PARAM(st, BAT_ARM_V)) return FC_TEXT_ARM_BATT;
-  if (needs_position(mode) && !vision_valid(st)) return FC_TEXT_ARM_POS;
+  if (fc_mode_needs_position(mode) && !fc_vision_fresh(st)) return FC_TEXT_ARM_POS;
   if (st->lost_motor >= 0) return FC_TEXT_ARM_MOTOR_LOSS;
   return FC_TEXT_NONE;
 }
@@ -107,7 +102,7 @@ static void descend(fc_state_t *st, float speed) {
   t->use_pos_z = 0;
   t->use_vel = 1;
   t->vel[2] = speed;
-  if (!vision_valid(st)) {
+  if (!fc_vision_fresh(st)) {
     t->use_pos_xy = 0; /* velocity 0 on an estimate that drifts: close to "level" */
   }
 }
@@ -117,7 +112,7 @@ static void failsafes(fc_state_t *st, const fc_inputs_t *in) {
   uint8_t fs = st->failsafe & FC_FS_MOTOR_LOSS;
   if (st->companion_seen && FC_ELAPSED(st->now_us, st->companion_hb_us) > FC_SEC_US(FC_PARAM(st, FS_HB_TIMEOUT)))
     fs |= FC_FS_COMPANION_LOST;
-  if (st->est.vision_seen && !vision_valid(st)) fs |= FC_FS_VISION_LOST;
+  if (st->est.vision_seen && !fc_vision_fresh(st)) fs |= FC_FS_VISION_LOST;
   if (in->battery_ok && in->battery_v > 1.0f && in->battery_v < FC_PARAM(st, BAT_LOW_V))
     fs |= FC_FS_BATTERY_LOW;
   if (!in->imu_ok) fs |= FC_FS_IMU_LOST;
