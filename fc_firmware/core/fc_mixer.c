@@ -44,7 +44,6 @@ static void delivered(fc_state_t *st, const float t[FC_MOTORS]) {
 static void mix(fc_state_t *st, float t[FC_MOTORS], int8_t lost) {
   float tau[3];
   memcpy(tau, st->torque_cmd, sizeof(tau));
-  float rp[FC_MOTORS], yw[FC_MOTORS];
   if (lost >= 0) {
     /* Three rotors can only push: the rotor opposite the lost one gives
      * T_opp = (y_k tau_x - x_k tau_y) / (2 d^2), which must stay >= 0. A roll/pitch demand on
@@ -58,39 +57,42 @@ static void mix(fc_state_t *st, float t[FC_MOTORS], int8_t lost) {
       tau[1] -= k * ny;
     }
   }
-  float lo = 1e9f, hi = -1e9f;
+  float rp[FC_MOTORS], lo = 1e9f, hi = -1e9f;
   uint8_t sat = 0;
-  for (int i = 0; i < FC_MOTORS; i++) {
+  for (uint8_t i = 0; i < FC_MOTORS; i++) {
     rp[i] = (-RY[i] * tau[0] + RX[i] * tau[1]) * INV_4DD;
     if (rp[i] < lo) lo = rp[i];
     if (rp[i] > hi) hi = rp[i];
   }
   /* 1. roll/pitch differential must fit the thrust range: scale it down if not */
-  if (hi - lo > TMAX) {
-    float k = TMAX / (hi - lo);
-    for (int i = 0; i < FC_MOTORS; i++) rp[i] *= k;
+  float spread = hi - lo;
+  if (spread > TMAX) {
+    float k = TMAX / spread;
+    for (uint8_t i = 0; i < FC_MOTORS; i++) rp[i] *= k;
     lo *= k;
     hi *= k;
     sat = 1;
   }
   /* 2. collective shifted (sacrificed) so that every rotor stays inside [0, TMAX] */
-  float base = st->thrust_sp_n / 4.0f;
+  float base = st->thrust_sp_n * 0.25f;
   float b = fc_clampf(base, -lo, TMAX - hi);
   if (b != base) sat = 1;
-  /* 3. yaw: commanded (four rotors) or whatever zeroes the lost rotor (three rotors) */
-  float yaw_share = tau[2] * INV_4C;
-  if (lost >= 0) yaw_share = -(b + rp[lost]) / RS[lost];
+  /* 3. yaw: commanded (four rotors), scaled by ky <= 1 so that no rotor leaves [0, TMAX]
+   * (rotor i's share y = s_i yaw_share needs b + rp_i + ky y within range: ky <= (TMAX -
+   * v) / y for y > 0, ky <= -v / y for y < 0), or, three rotors, whatever zeroes the lost
+   * one (s_k = +-1, so dividing by it is multiplying) */
+  float yaw_share = lost >= 0 ? -(b + rp[lost]) * RS[lost] : tau[2] * INV_4C;
   float ky = 1.0f;
-  for (int i = 0; i < FC_MOTORS; i++) {
-    yw[i] = RS[i] * yaw_share;
-    float v = b + rp[i];
-    if (lost >= 0) continue;
-    if (yw[i] > 0.0f && v + yw[i] > TMAX) ky = fc_clampf((TMAX - v) / yw[i], 0.0f, ky);
-    if (yw[i] < 0.0f && v + yw[i] < 0.0f) ky = fc_clampf(-v / yw[i], 0.0f, ky);
+  for (uint8_t i = 0; i < FC_MOTORS && lost < 0; i++) {
+    float y = RS[i] * yaw_share;
+    if (y != 0.0f) {
+      float c = ((y > 0.0f ? TMAX : 0.0f) - (b + rp[i])) / y;
+      if (c < ky) ky = c > 0.0f ? c : 0.0f;
+    }
   }
   if (ky < 1.0f) sat = 1;
-  for (int i = 0; i < FC_MOTORS; i++) {
-    float v = b + rp[i] + ky * yw[i];
+  for (uint8_t i = 0; i < FC_MOTORS; i++) {
+    float v = b + rp[i] + ky * RS[i] * yaw_share;
     if (v < 0.0f || v > TMAX) sat = 1;
     t[i] = fc_clampf(v, 0.0f, TMAX);
   }
