@@ -267,6 +267,10 @@ def _cmd_companion(args: argparse.Namespace) -> int:
     comps = [Heartbeat(1, 191), Heartbeat(1, 197), Heartbeat(1, 100), TimeSync(1, 191),
              server, OriginHome(Origin(), on_origin=new_origin), executor,
              MissionStartProxy(executor), params, fdi]
+    camera = worker = None
+    if args.camera:
+        camera, worker, vision = _onboard_vision(args)
+        comps.append(vision)
     clock = WallClock()
     node = CompanionNode(clock, comps, links, Path(args.tlog_dir) if args.tlog_dir else None,
                          proxied={(1, 1): set(protocol.MESSAGE_TYPES)},
@@ -291,9 +295,47 @@ def _cmd_companion(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        print(json.dumps({"final": node.router.stats()}, default=str), flush=True)
+        final = {"final": node.router.stats()}
+        if camera is not None:
+            final["vision"] = {"frames": camera.frames, "submitted": vision.submitted,
+                               "done": worker.done, "dropped": worker.dropped,
+                               "no_pose": vision.no_pose, "wrong_size": vision.wrong_size,
+                               "reported": vision.reported, "camera": camera.error or "ok"}
+            camera.close()
+            worker.close()
+        print(json.dumps(final, default=str), flush=True)
         node.close()
     return 0
+
+
+def _onboard_vision(args: argparse.Namespace):
+    """(camera thread, worker process, component) for ``veg companion --camera``."""
+    from pathlib import Path
+
+    from companion.vio.calibration import load_calibration, sitl_calibration
+    from companion.vision.camera import CameraThread, open_camera
+    from companion.vision.component import VisionComponent
+    from companion.vision.detector import DEFAULT_MODEL
+    from companion.vision.worker import VisionWorker, WorkerSettings
+
+    if args.camera_calib:
+        calib = load_calibration(args.camera_calib)
+    else:
+        calib = sitl_calibration()
+        print("veg companion: no --camera-calib, using the SITL camera's calibration "
+              f"({calib.width}x{calib.height})", flush=True)
+    model = Path(args.vision_model) if args.vision_model else DEFAULT_MODEL
+    if not model.is_file():
+        raise VegError(f"vision model {model}: no such file (--vision-model)")
+    source = open_camera(args.camera, args.timestamps, calib.width, calib.height, calib.fps)
+    worker = VisionWorker(WorkerSettings(str(model), tuple(map(tuple, calib.K.tolist())),
+                                         args.survlog, args.faces_db or None))
+    camera = CameraThread(source)
+    vision = VisionComponent(camera.latest, worker, calib.r_body_cam, calib.t_body_cam,
+                             args.vision_rate, image_size=(calib.width, calib.height))
+    print(f"veg companion: vision on {args.camera} at {args.vision_rate:g} Hz, model "
+          f"{model.name}, log {args.survlog}", flush=True)
+    return camera, worker, vision
 
 
 def _cmd_mission(args: argparse.Namespace) -> int:
@@ -513,6 +555,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", default="",
                    help="MAVLink 2 signing on the GCS links: key file (32 bytes, 64 hex digits "
                         "or a passphrase line, as MAVProxy's `signing setup`)")
+    p.add_argument("--camera", default="",
+                   help="onboard vision from this camera: a V4L2 device (/dev/video0 or 0) or "
+                        "a video file (with --timestamps); none: no vision")
+    p.add_argument("--timestamps", default=None,
+                   help="a video file's frame times (one per line, seconds)")
+    p.add_argument("--camera-calib", default="",
+                   help="camera calibration YAML (intrinsics, body-camera extrinsics; the file "
+                        "VIO reads); default: the SITL camera's")
+    p.add_argument("--vision-model", default="",
+                   help="detector (ONNX or Darknet .cfg); default: Veg's own")
+    p.add_argument("--vision-rate", type=float, default=5.0, help="frames per second to detect")
+    p.add_argument("--faces-db", default="", help="face database to match against (veg faces)")
+    p.add_argument("--survlog", default="surveillance.sqlite",
+                   help="the surveillance log (SQLite) the vision worker writes")
     p.add_argument("--duration", type=float, default=0.0, help="seconds (0: until Ctrl-C)")
     p.set_defaults(func=_cmd_companion)
 

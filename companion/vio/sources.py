@@ -1,8 +1,9 @@
 """Camera sources for VIO: the SITL camera, a V4L2 device (``/dev/video0``) through OpenCV,
 and a video file with its timestamps.
 
-Each source hands out :class:`Frame` objects (grey image, timestamp on the camera's clock,
-sequence number) from :meth:`read`, ``None`` when it has nothing (more). Timestamps are what
+Each source hands out :class:`Frame` objects (grey image, or the BGR colour image with
+``colour=True`` for the object detector; timestamp on the camera's clock, sequence number)
+from :meth:`read`, ``None`` when it has nothing (more). Timestamps are what
 the time sync converts to FC time; a source never invents them silently: a video file
 needs a timestamps file with one line per frame (seconds, or ``frame_index,seconds``), and a
 live device is stamped on arrival with ``time.monotonic()``.
@@ -25,7 +26,7 @@ class Frame:
 
     seq: int
     t_s: float  # camera clock (SITL: simulation time)
-    image: np.ndarray  # H x W uint8 grey
+    image: np.ndarray  # H x W uint8 grey (H x W x 3 BGR from a source with colour=True)
 
 
 def to_grey(image: np.ndarray) -> np.ndarray:
@@ -65,7 +66,7 @@ def read_timestamps(path: str | Path) -> np.ndarray:
 class VideoFileSource:
     """Frames of a video file (anything OpenCV/FFmpeg reads) with a timestamps file."""
 
-    def __init__(self, video: str | Path, timestamps: str | Path) -> None:
+    def __init__(self, video: str | Path, timestamps: str | Path, colour: bool = False) -> None:
         import cv2
 
         self.path = Path(video)
@@ -81,13 +82,15 @@ class VideoFileSource:
             raise VegError(f"video {self.path} has {n} frames but {timestamps} gives "
                            f"{len(self.times)} timestamps")
         self.seq = 0
+        self.colour = colour
 
     def read(self) -> Frame | None:
         """The next frame, or None at the end."""
         ok, img = self.cap.read()
         if not ok or self.seq >= len(self.times):
             return None
-        f = Frame(self.seq, float(self.times[self.seq]), to_grey(img[..., ::-1]))
+        f = Frame(self.seq, float(self.times[self.seq]),
+                  np.ascontiguousarray(img) if self.colour else to_grey(img[..., ::-1]))
         self.seq += 1
         return f
 
@@ -101,7 +104,7 @@ class V4L2Source:
     compatibility layer, or any USB camera), stamped on arrival."""
 
     def __init__(self, device: str = "/dev/video0", width: int = 640, height: int = 480,
-                 fps: float = 10.0) -> None:
+                 fps: float = 10.0, colour: bool = False) -> None:
         import cv2
 
         if not Path(device).exists():
@@ -115,6 +118,7 @@ class V4L2Source:
         self.cap.set(cv2.CAP_PROP_FPS, fps)
         self.cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)  # the newest frame, not a stale queue
         self.seq = 0
+        self.colour = colour
 
     def read(self) -> Frame | None:
         """The next frame (blocking on the device), or None when it fails."""
@@ -122,7 +126,8 @@ class V4L2Source:
         t = time.monotonic()
         if not ok:
             return None
-        f = Frame(self.seq, t, to_grey(img[..., ::-1]))
+        f = Frame(self.seq, t, np.ascontiguousarray(img) if self.colour
+                  else to_grey(img[..., ::-1]))
         self.seq += 1
         return f
 

@@ -129,23 +129,43 @@ def targets(boxes_list, grid: int):
     return obj, cls, box
 
 
+def giou(pxy, pwh, txy, twh):
+    """(GIoU, IoU) of boxes given by centre and size (Rezatofighi et al., CVPR 2019)."""
+    import torch
+
+    p1, p2, t1, t2 = pxy - pwh / 2, pxy + pwh / 2, txy - twh / 2, txy + twh / 2
+    inter = (torch.min(p2, t2) - torch.max(p1, t1)).clamp(min=0).prod(1)
+    union = pwh.prod(1) + twh.prod(1) - inter + 1e-9
+    iou = inter / union
+    hull = (torch.max(p2, t2) - torch.min(p1, t1)).prod(1) + 1e-9
+    return iou - (hull - union) / hull, iou
+
+
 def loss_fn(pred, obj, cls, box):
-    """Objectness BCE everywhere, class BCE and box L1 where a box is assigned."""
+    """Objectness BCE everywhere (target: the IoU of the cell's box where one is assigned,
+    YOLOv5's IoU-aware objectness, so that the score ranks boxes by how well they fit), class
+    BCE and box L1 + GIoU where a box is assigned."""
     import torch
     import torch.nn.functional as fn
 
     pos = obj > 0
-    l_obj = fn.binary_cross_entropy_with_logits(pred[:, 4], obj, pos_weight=torch.tensor(5.0))
+    obj_t = obj.clone()
     if pos.any():
         p_cls = pred[:, 5:].permute(0, 2, 3, 1)[pos]
         t_cls = cls.permute(0, 2, 3, 1)[pos]
         l_cls = fn.binary_cross_entropy_with_logits(p_cls, t_cls)
         p_box = pred[:, :4].permute(0, 2, 3, 1)[pos]
         t_box = box.permute(0, 2, 3, 1)[pos]
-        l_box = (fn.l1_loss(2 * torch.sigmoid(p_box[:, :2]) - 0.5, t_box[:, :2])
-                 + fn.l1_loss(p_box[:, 2:], t_box[:, 2:]))
+        p_xy = 2 * torch.sigmoid(p_box[:, :2]) - 0.5
+        k = SIZE_PRIOR_PX / STRIDE  # sizes in cells, as the offsets
+        g, iou = giou(p_xy, torch.exp(p_box[:, 2:].clamp(max=4.0)) * k, t_box[:, :2],
+                      torch.exp(t_box[:, 2:]) * k)
+        l_box = (fn.l1_loss(p_xy, t_box[:, :2]) + fn.l1_loss(p_box[:, 2:], t_box[:, 2:])
+                 + (1.0 - g).mean())
+        obj_t[pos] = iou.detach().clamp(min=0.0)
     else:
         l_cls = l_box = pred.sum() * 0
+    l_obj = fn.binary_cross_entropy_with_logits(pred[:, 4], obj_t, pos_weight=torch.tensor(5.0))
     return l_obj + l_cls + 2.0 * l_box
 
 

@@ -266,3 +266,54 @@ def test_companion_restart_resyncs_with_a_flying_fc_without_a_motor_jump(tmp_pat
                 p.wait(timeout=20)
         sim.terminate()
         sim.wait(timeout=20)
+
+
+def test_companion_camera_reports_detections_to_the_gcs(tmp_path):
+    """`veg companion --camera` on a video file: the FC's pose on each frame, the vision
+    worker in its own process, VEG_DETECTION to the ground station, rows in the log."""
+    os.environ["MAVLINK20"] = "1"
+    import json
+
+    from companion.link.framing import FrameScanner
+    from companion.vio.calibration import sitl_calibration
+    from companion.vision.survlog import read_rows
+    from sitl.camera import CameraModel
+    from tests.unit.test_vision_component import OURS, _frames, _video
+
+    if not OURS.is_file():
+        pytest.skip(f"Veg's detector not trained: {OURS}")
+    video, ts = _video(tmp_path, _frames(4) * 5, dt_s=0.25)  # 5 s of film
+    calib = tmp_path / "cam.yaml"
+    sitl_calibration(CameraModel(width=320, height=240)).save(calib)
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # Veg's dialect: our own parser
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(1.0)
+    fc_port, gcs_port = free_port(), gcs.getsockname()[1]
+    sim = _start_sim(tmp_path, fc_port)
+    comp = subprocess.Popen([*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}",
+                             "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--duration", "20",
+                             "--camera", str(video), "--timestamps", str(ts),
+                             "--camera-calib", str(calib), "--survlog",
+                             str(tmp_path / "surv.sqlite")],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        det = None
+        scanner = FrameScanner()
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and det is None:
+            try:
+                data, _ = gcs.recvfrom(65536)
+            except TimeoutError:
+                continue
+            det = next((m for m in scanner.feed(data) if m.get_type() == "VEG_DETECTION"), None)
+        assert det is not None and (det.get_srcSystem(), det.get_srcComponent()) == (1, 100)
+        time.sleep(2.0)  # a few more frames (4 per second) before stopping
+    finally:
+        gcs.close()
+        comp.terminate()
+        out, err = comp.communicate(timeout=20)
+        sim.terminate()
+        sim.wait(timeout=20)
+    final = json.loads(out.strip().splitlines()[-1])
+    assert final["vision"]["submitted"] >= 3 and final["vision"]["done"] >= 3, final
+    assert len(read_rows(tmp_path / "surv.sqlite")) >= 1
