@@ -74,7 +74,7 @@ class CameraThread:
                         self.replaced += 1
                     self._frame = f
                     self.frames += 1
-        except Exception as err:  # noqa: BLE001 - a failing driver must not kill the node
+        except Exception as err:  # a failing driver must not kill the node
             self.error = f"camera failed: {err}"
 
     def latest(self) -> Frame | None:

@@ -314,6 +314,7 @@ def test_companion_camera_reports_detections_to_the_gcs(tmp_path):
         out, err = comp.communicate(timeout=20)
         sim.terminate()
         sim.wait(timeout=20)
+    assert '"final"' in out, err
     final = json.loads(out.strip().splitlines()[-1])
     assert final["vision"]["submitted"] >= 3 and final["vision"]["done"] >= 3, final
     assert len(read_rows(tmp_path / "surv.sqlite")) >= 1
