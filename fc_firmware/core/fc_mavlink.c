@@ -500,15 +500,17 @@ static void handle_manual(fc_state_t *st, const mavlink_message_t *msg) {
   mavlink_manual_control_t mc;
   mavlink_msg_manual_control_decode(msg, &mc);
   if (mc.target != sysid(st)) return;
-  if (mc.x < -1000 || mc.x > 1000 || mc.y < -1000 || mc.y > 1000 || mc.z < 0 || mc.z > 1000 ||
-      mc.r < -1000 || mc.r > 1000) {
-    st->counters.bad_targets++;
-    return;
+  int16_t axes[4]; /* x, y, z, r: four consecutive int16 of the payload */
+  (void)sizeof(char[offsetof(mavlink_manual_control_t, r) -
+                    offsetof(mavlink_manual_control_t, x) == 3 * sizeof(int16_t) ? 1 : -1]);
+  memcpy(axes, &mc, sizeof(axes));
+  for (uint8_t i = 0; i < 4; i++) { /* -1000..1000, throttle (z) 0..1000: else refused */
+    if (axes[i] < (i == 2 ? 0 : -1000) || axes[i] > 1000) {
+      st->counters.bad_targets++;
+      return;
+    }
   }
-  st->stick[0] = mc.x / 1000.0f;
-  st->stick[1] = mc.y / 1000.0f;
-  st->stick[2] = mc.z / 1000.0f;
-  st->stick[3] = mc.r / 1000.0f;
+  for (uint8_t i = 0; i < 4; i++) st->stick[i] = (float)axes[i] / 1000.0f;
   st->stick_t_us = st->now_us;
 }
 
