@@ -1,9 +1,10 @@
 """``veg demo``: the main job, at the stage the project has reached.
 
-STAGE: the maze-survey mission (``missions/maze_survey.yaml``) is uploaded through the
-MAVLink mission protocol to the companion's mission server and flown by the companion's
-mission executor on the real firmware in the pybullet maze, through the FC's offboard
-interface, and landed on the goal zone. Every horizontal move goes through the planner (A*
+STAGE: the world's survey mission (``missions/<world>_survey.yaml``: the maze by default,
+the open field or the hall) is uploaded through the MAVLink mission protocol to the
+companion's mission server and flown by the companion's mission executor on the real
+firmware in that pybullet world, through the FC's offboard interface, and landed on its
+last zone. Every horizontal move goes through the planner (A*
 on the occupancy grid, string pulling, timed trajectory, 1 Hz replanning), and the grid is
 built while flying from the walls in the forward camera's field of view. Position and the
 map points come from ground truth ("mocap" and SITL landmarks) because VIO does not close
@@ -36,7 +37,15 @@ from companion.errors import VegError
 from companion.link.transports import open_transport
 from companion.missionrun import plot_flight, polyline_distances
 
-MISSION_FILE = Path(__file__).resolve().parent.parent / "missions" / "maze_survey.yaml"
+MISSIONS_DIR = Path(__file__).resolve().parent.parent / "missions"
+
+
+def mission_file(world_name: str) -> Path:
+    """The demo's mission for a world: ``missions/<world>_survey.yaml``."""
+    return MISSIONS_DIR / f"{world_name}_survey.yaml"
+
+
+MISSION_FILE = mission_file("maze")
 
 
 def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.inf,
@@ -64,23 +73,25 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     from sitl.worlds import make_world
 
     make_world(world_name, seed)  # an unknown name: VegError naming the valid ones
-    if world_name != "maze":
-        raise VegError(f"--world {world_name}: the demo mission ({MISSION_FILE.name}) is "
-                       "written for the maze world; run `veg sim --world "
-                       f"{world_name}` to fly that world by hand")
+    path = mission_file(world_name)
+    if not path.is_file():
+        raise VegError(f"--world {world_name}: no demo mission {path} (write one: `veg "
+                       "mission validate` checks it), or fly the world by hand with `veg sim "
+                       f"--world {world_name}`")
 
     console = Console()
-    console.rule("[bold]Veg demo — maze-survey mission, real firmware in SITL (stage: mocap)")
+    console.rule(f"[bold]Veg demo — {world_name}-survey mission, real firmware in SITL "
+                 "(stage: mocap)")
     console.print("Stubbed at this stage: VIO (ground-truth position and wall landmarks are "
                   "fed instead). Real: mission protocol, executor, mapping + planner, FDI + "
                   "emergency landing, vision (rendered camera, Veg's detector, tracker, "
                   "surveillance log), firmware.")
     for f in faults:
         console.print(f"  [yellow]fault to inject:[/] {f.describe()}")
-    mission = load_mission(MISSION_FILE)
+    mission = load_mission(path)
     run_dir = out_root / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     gcs_link = open_transport(gcs)
-    sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world="maze", faults=faults,
+    sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world=world_name, faults=faults,
                                   gui=gui))
     world = sim.vehicle.world
     forward = sim.fc_tx
@@ -237,7 +248,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         "ate_m": None, "faults": fault_rows,
         "vision": camera.summary(world) if camera is not None else None,
         "landing_zone": zone.name,
-        "world": f"maze seed {seed}", "groundtruth": str(gt.path),
+        "world": f"{world_name} seed {seed}", "groundtruth": str(gt.path),
     }
     run_dir.mkdir(parents=True, exist_ok=True)
     if len(sim.log) > 2:

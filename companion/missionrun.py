@@ -65,6 +65,7 @@ class MappedFlight:
         self.executor = executor
         self.navigator = navigator
         self._rng = np.random.default_rng(seed)
+        self._open_rng = np.random.default_rng(seed + 1_000_003)  # open-ground floor points
         self._codec = Codec(1, 191)
         self._next_map_s = 0.0
         self.truth_map = truth_map  # False: something else (VIO) feeds the navigator's map
@@ -79,6 +80,7 @@ class MappedFlight:
         s = self.sim.vehicle.state
         yaw = float(quat_to_euler(s.q)[2])
         pts = visible_wall_points(self.world, (s.pos_m[0], s.pos_m[1]), yaw, self._rng,
+                                  open_rng=self._open_rng,
                                   fov_rad=CAMERA_HFOV_RAD)
         self.navigator.update_map(pts, tuple(s.pos_m))
 

@@ -5,7 +5,8 @@ position go out over a horizontal field of view until they meet a wall or an obj
 car, backpack, table) of the world's ground-truth obstacles; each meeting point becomes a
 landmark on its surface at a random height, with seeded Gaussian noise. Floor points
 (landmarks on the ground texture) are added between the camera and the wall, as a real
-front end sees them too.
+front end sees them too, and on rays that meet nothing within range (open ground), so that
+free space is seen where there is no wall to see.
 """
 
 from __future__ import annotations
@@ -31,8 +32,11 @@ def _occupancy(world: World, resolution_m: float) -> np.ndarray:
 def visible_wall_points(world: World, camera_ne: tuple[float, float], yaw_rad: float,
                         rng: np.random.Generator, n_rays: int = 120, fov_rad: float = 1.6,
                         max_range_m: float = 6.0, noise_m: float = 0.03,
-                        floor_fraction: float = 0.2, resolution_m: float = 0.05) -> np.ndarray:
-    """(k, 3) NED landmarks seen from ``camera_ne`` looking along ``yaw_rad``."""
+                        floor_fraction: float = 0.2, resolution_m: float = 0.05,
+                        open_rng: np.random.Generator | None = None) -> np.ndarray:
+    """(k, 3) NED landmarks seen from ``camera_ne`` looking along ``yaw_rad``; the floor
+    points of rays that meet nothing are drawn from ``open_rng`` when given (so that the
+    wall points of a seeded world do not depend on how much open ground is in view)."""
     occ = _occupancy(world, resolution_m)
     rows, cols = occ.shape
     out = []
@@ -53,5 +57,8 @@ def visible_wall_points(world: World, camera_ne: tuple[float, float], yaw_rad: f
                     f = rng.uniform(0.2, 0.9) * r
                     out.append((camera_ne[0] + f * dn, camera_ne[1] + f * de, 0.0))
                 break
+        else:  # nothing within range (open ground, a long hall): the floor is still seen
+            f = (open_rng or rng).uniform(0.3, 1.0) * max_range_m
+            out.append((camera_ne[0] + f * dn, camera_ne[1] + f * de, 0.0))
     pts = np.asarray(out, dtype=float).reshape(-1, 3)
     return pts + rng.normal(0.0, noise_m, pts.shape)

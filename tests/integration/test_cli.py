@@ -284,10 +284,23 @@ def test_demo_is_deterministic_for_a_seed(tmp_path):
     assert a["mission_items_reached"] == b["mission_items_reached"]
 
 
+@pytest.mark.parametrize("world", ["hall", "field"])
+def test_demo_flies_the_survey_of_the_other_worlds(tmp_path, world):
+    r = subprocess.run([*VEG, "demo", "--world", world, "--seed", "1", "--speed", "max",
+                        "--gcs", "udpout:127.0.0.1:9"], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"{world}-survey mission" in r.stdout and "touched down and disarmed" in r.stdout
+    (summary,) = (tmp_path / "results" / "demo").glob("*/summary.json")
+    doc = json.loads(summary.read_text())
+    assert doc["ok"] and doc["world"] == f"{world} seed 1" and doc["collisions"] == 0
+    assert doc["distance_m"] > 40.0  # the whole survey, not a hop (hall 49 m, field 110 m)
+    assert doc["vision"]["objects_found"] >= 3
+
+
 @pytest.mark.parametrize(("args", "says"), [
     (["--fault", "motor=7,at=1"], "motor must be 0, 1, 2 or 3"),
     (["--world", "moon"], "unknown world 'moon'; valid worlds: maze, field, hall"),
-    (["--world", "field"], "written for the maze world"),
     (["--speed", "-1"], "give a positive number or 'max'"),
 ])
 def test_demo_bad_input_is_one_clear_line_exit_2(args, says):
