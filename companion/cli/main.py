@@ -471,8 +471,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="run the main demo (stage: SITL flight of the real firmware)")
     p.add_argument("--world", default="maze",
-                   help="world of the demo mission: maze, field or hall (missions/<world>_survey.yaml)")
-    p.add_argument("--seed", type=int, default=0, help="maze seed (default 0)")
+                   help="world of the demo mission: maze, field or hall "
+                        "(missions/<world>_survey.yaml)")
+    p.add_argument("--seed", type=int, default=0, help="world seed (default 0)")
     p.add_argument("--speed", default="max", help="real-time factor or 'max' (default max)")
     p.add_argument("--gui", action="store_true", help="open pybullet's 3-D view (a display)")
     p.add_argument("--gcs", default="udpout:127.0.0.1:14550",
