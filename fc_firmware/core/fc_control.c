@@ -146,7 +146,9 @@ void fc_attitude_control(fc_state_t *st, float dt) {
   fc_quat_t qe;
   fc_quat_conj_mul(&st->est.q, &st->q_sp, &qe);
   float sgn = qe.w < 0.0f ? -2.0f : 2.0f;
-  float err[3] = {sgn * qe.x, sgn * qe.y, sgn * qe.z};
+  float err[3];
+  const float *qv = &qe.x; /* the vector part x, y, z */
+  for (uint8_t i = 0; i < 3; i++) err[i] = sgn * qv[i];
   if (st->yaw_free) {
     /* reduced attitude: only the thrust axis matters. With z' = the desired body z seen in
      * body axes (third column of R(q_e)), the tilt error is e3 x z' = (-z'_y, z'_x). */

@@ -233,14 +233,17 @@ static void vision_attitude(fc_estimator_t *e, const float att[2], float yaw, fl
   fc_quat_t qe;
   fc_quat_conj_mul(&e->q, &qv, &qe);
   float sgn = qe.w < 0.0f ? 1.0f : -1.0f; /* -sign: the bias moves against the error */
-  float v[3] = {qe.x, qe.y, qe.z};
-  fc_quat_t dq = {1.0f, -sgn * frac * v[0], -sgn * frac * v[1], -sgn * frac * v[2]};
-  fc_quat_mul(&e->q, &dq, &e->q);
-  fc_quat_normalize(&e->q);
-  if (!whole_heading) /* Mahony's I term on the vision error */
-    for (uint8_t i = 0; i < 3; i++)
+  const float *v = &qe.x; /* the vector part x, y, z */
+  fc_quat_t dq = {1.0f, 0.0f, 0.0f, 0.0f};
+  float *dv = &dq.x;
+  for (uint8_t i = 0; i < 3; i++) {
+    dv[i] = -sgn * frac * v[i];
+    if (!whole_heading) /* Mahony's I term on the vision error */
       e->gyro_bias[i] =
           fc_clampf(e->gyro_bias[i] + 2.0f * VISION_BIAS_K * sgn * v[i] * dt_s, -0.2f, 0.2f);
+  }
+  fc_quat_mul(&e->q, &dq, &e->q);
+  fc_quat_normalize(&e->q);
 }
 
 void fc_estimator_vision(fc_state_t *st, fc_time_t stamp_us, const float pos[3],
