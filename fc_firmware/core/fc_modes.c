@@ -107,6 +107,12 @@ static void descend(fc_state_t *st, float speed) {
   }
 }
 
+/* Say why (STATUSTEXT CRITICAL) and go to the failsafe's mode. */
+static void failsafe_to(fc_state_t *st, uint8_t text_id, fc_mode_t mode) {
+  fc_statustext(st, MAV_SEVERITY_CRITICAL, text_id);
+  fc_set_mode(st, mode);
+}
+
 static void failsafes(fc_state_t *st, const fc_inputs_t *in) {
   uint8_t prev = st->failsafe;
   uint8_t fs = st->failsafe & FC_FS_MOTOR_LOSS;
@@ -122,18 +128,13 @@ static void failsafes(fc_state_t *st, const fc_inputs_t *in) {
   fc_mode_t m = (fc_mode_t)st->mode;
   if (m == FC_MODE_MOTOR_LOSS) return;
   if (rising & FC_FS_IMU_LOST) fc_statustext(st, MAV_SEVERITY_CRITICAL, FC_TEXT_FS_IMU);
-  if ((rising & FC_FS_BATTERY_LOW) && m != FC_MODE_LAND) {
-    fc_statustext(st, MAV_SEVERITY_CRITICAL, FC_TEXT_FS_BATTERY);
-    fc_set_mode(st, FC_MODE_LAND);
-  }
+  if ((rising & FC_FS_BATTERY_LOW) && m != FC_MODE_LAND)
+    failsafe_to(st, FC_TEXT_FS_BATTERY, FC_MODE_LAND);
   if ((rising & FC_FS_VISION_LOST) && m != FC_MODE_LAND && m != FC_MODE_STABILIZED &&
-      m != FC_MODE_ALTCTL) {
-    fc_statustext(st, MAV_SEVERITY_CRITICAL, FC_TEXT_FS_VISION);
-    fc_set_mode(st, FC_MODE_LAND);
-  }
+      m != FC_MODE_ALTCTL)
+    failsafe_to(st, FC_TEXT_FS_VISION, FC_MODE_LAND);
   if ((rising & FC_FS_COMPANION_LOST) && m != FC_MODE_LAND) {
-    fc_statustext(st, MAV_SEVERITY_CRITICAL, FC_TEXT_FS_COMPANION);
-    fc_set_mode(st, FC_MODE_HOLD);
+    failsafe_to(st, FC_TEXT_FS_COMPANION, FC_MODE_HOLD);
     st->fs_hold_us = st->now_us;
   }
   /* companion still lost after the hold time: land */
