@@ -22,11 +22,7 @@ uint8_t fc_mode_needs_position(uint8_t m) {
          m == FC_MODE_HOLD || m == FC_MODE_TAKEOFF || m == FC_MODE_RTL;
 }
 
-static float yaw_now(const fc_state_t *st) {
-  float r, p, y;
-  fc_quat_to_euler(&st->est.q, &r, &p, &y);
-  return y;
-}
+static float yaw_now(const fc_state_t *st) { return fc_quat_yaw(&st->est.q); }
 
 static void capture_hold(fc_state_t *st) {
   memcpy(st->hold_pos, st->est.pos, sizeof(st->hold_pos));
