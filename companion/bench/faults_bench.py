@@ -81,11 +81,13 @@ class _MazeRoute:
     """The maze scenario's nominal flight: start cell to goal cell through the corridors on
     the surveyed map, timed by the navigator (0.8 m/s), which also routes the emergency."""
 
-    def __init__(self, world, t0_s: float, pos_ned: np.ndarray) -> None:
+    def __init__(self, world, t0_s: float, pos_ned: np.ndarray,
+                 clearance_m: float | None = None) -> None:
         from companion.mapping.navigator import Navigator
         from companion.missionrun import surveyed_grid
 
-        self.nav = Navigator(surveyed_grid(world), v_max_m_s=0.8, require_seen=False)
+        kw = {"prefer_clearance_m": clearance_m} if clearance_m else {}
+        self.nav = Navigator(surveyed_grid(world), v_max_m_s=0.8, require_seen=False, **kw)
         self.t0 = t0_s
         if not self.nav.plan(t0_s, tuple(pos_ned), (*world.goal, -ALT_M)):
             raise RuntimeError(f"maze seed {world.seed}: {self.nav.reason}")
@@ -149,8 +151,9 @@ def _take_off(sim: Lockstep) -> None:
     sim.set_mode("OFFBOARD")
 
 
-def trial(scenario: str, seed: int, detector: str) -> dict:
-    """One seeded fault flight with ``detector`` in charge; returns its metrics."""
+def trial(scenario: str, seed: int, detector: str, clearance_m: float | None = None) -> dict:
+    """One seeded fault flight with ``detector`` in charge; returns its metrics.
+    ``clearance_m``: the maze route's preferred clearance (None: the navigator's default)."""
     rng = np.random.default_rng(1000 * SCENARIOS.index(scenario) + seed)
     motor = int(rng.integers(4))
     remaining = 0.0 if rng.random() < 0.6 else float(rng.uniform(0.3, 0.7))
@@ -162,14 +165,15 @@ def trial(scenario: str, seed: int, detector: str) -> dict:
                          **({"backend": "pybullet", "world": "maze"} if maze else {}))
     sim = Lockstep(cfg)
     try:
-        return _fly_trial(sim, scenario, seed, detector, motor, remaining, t_fault)
+        return _fly_trial(sim, scenario, seed, detector, motor, remaining, t_fault,
+                          clearance_m)
     finally:
         if maze:
             sim.vehicle.close()
 
 
 def _fly_trial(sim: Lockstep, scenario: str, seed: int, detector: str, motor: int,
-               remaining: float, t_fault: float) -> dict:
+               remaining: float, t_fault: float, clearance_m: float | None = None) -> dict:
     model = RotorModel.from_airframe(load_airframe(sim.cfg.airframe))
     listen = _Listener(model, (detector,))
     sim.ticks_hook.append(listen)
@@ -177,7 +181,7 @@ def _fly_trial(sim: Lockstep, scenario: str, seed: int, detector: str, motor: in
     t0 = sim.t_s
     if scenario == "maze":
         world = sim.vehicle.world
-        route = _MazeRoute(world, t0, sim.vehicle.state.pos_m.copy())
+        route = _MazeRoute(world, t0, sim.vehicle.state.pos_m.copy(), clearance_m)
         nominal = route
         zones = [LandingZone(p.name, *p.center) for p in world.pads]
         planner = navigator_planner(route.nav)
@@ -351,8 +355,10 @@ def _mean(rows, key) -> float:
 
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None,
-        false_alarm_minutes: float | None = None) -> dict[str, float]:
-    """Fly the campaign, print the tables beside the paper's, write JSON and figures."""
+        false_alarm_minutes: float | None = None,
+        clearance_m: float | None = None) -> dict[str, float]:
+    """Fly the campaign, print the tables beside the paper's, write JSON and figures.
+    ``clearance_m``: the maze route's preferred clearance (None: the navigator's default)."""
     n = trials or (2 if quick else 10)
     fa_min = false_alarm_minutes if false_alarm_minutes is not None else (1.0 if quick else 30.0)
     out_dir = RESULTS_DIR / "bench" / "faults"
@@ -361,7 +367,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
     for scenario in SCENARIOS:
         for det in DETECTORS:
             for k in range(n):
-                r = trial(scenario, seed + k, det)
+                r = trial(scenario, seed + k, det, clearance_m)
                 if k == 0 and det == "model":
                     t_f = r["t0_abs_s"] + r["t_fault_s"]
                     _plot_timeline(out_dir / f"timeline_{scenario}.png", {
@@ -385,6 +391,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
             print(f"fault-free {kind}: {seg_s:.0f} s, false alarms model "
                   f"{fa[-1]['alarms_model']} threshold {fa[-1]['alarms_threshold']}", flush=True)
     m = _summarise(rows, fa, n, fa_min)
+    m["maze_route_clearance_m"] = clearance_m or 0.0  # 0: the navigator's default
     path = write_result("faults", m, seed)
     print(f"figures: {out_dir}/timeline_*.png")
     print_provenance(seed, path)

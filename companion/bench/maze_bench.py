@@ -55,8 +55,9 @@ def _true_shortest_m(world, start_ne, radius_m) -> float:
     return math.nan if p is None else p.length_m(cell)
 
 
-def trial(seed: int, out_dir=None) -> dict:
-    """One maze flight; returns its metrics."""
+def trial(seed: int, out_dir=None, clearance_m: float | None = None) -> dict:
+    """One maze flight; returns its metrics. ``clearance_m``: the legs' preferred clearance
+    from obstacles (None: the navigator's default, shortest paths at its radius)."""
     from companion.mapping.navigator import Navigator
     from companion.mission.executor import MissionExecutor
     from companion.mission.protocol import MissionStore
@@ -68,7 +69,8 @@ def trial(seed: int, out_dir=None) -> dict:
     try:
         world = sim.vehicle.world
         grid = world_grid(world)
-        nav = Navigator(grid, v_max_m_s=0.8)
+        nav = Navigator(grid, v_max_m_s=0.8,
+                        **({"prefer_clearance_m": clearance_m} if clearance_m else {}))
         origin = Origin()
         ex = MissionExecutor(MissionStore(mission=_items(world, origin)), origin, 0.8,
                              navigator=nav)
@@ -102,13 +104,15 @@ def trial(seed: int, out_dir=None) -> dict:
         sim.vehicle.close()
 
 
-def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[str, float]:
-    """Fly the trials, print the table beside the paper's, write JSON and figures."""
+def run(quick: bool = False, seed: int = 0, trials: int | None = None,
+        clearance_m: float | None = None) -> dict[str, float]:
+    """Fly the trials, print the table beside the paper's, write JSON and figures.
+    ``clearance_m``: the legs' preferred clearance (None: the navigator's default)."""
     n = trials or (3 if quick else 20)
     out_dir = RESULTS_DIR / "bench" / "maze"
     results = []
     for k in range(n):
-        r = trial(seed + k, out_dir)
+        r = trial(seed + k, out_dir, clearance_m)
         results.append(r)
         print(f"trial {k + 1}/{n} (seed {seed + k}): "
               f"{'success' if r['success'] else 'FAILED ' + r.get('reason', '')} "
@@ -123,6 +127,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None) -> dict[s
         return float(np.mean(vals)) if vals else math.nan
 
     m: dict[str, float] = {"trials": n, "successes": len(ok), "success_rate": len(ok) / n,
+                           "leg_clearance_m": clearance_m or 0.0,  # 0: the navigator's default
                            "stage_ground_truth_in_loop": 1, "relocalizations": math.nan}
     for name in key:
         m[f"{name}_mean"] = mean(name)
