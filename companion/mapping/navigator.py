@@ -26,9 +26,10 @@ With ``prefer_clearance_m`` above the radius, paths keep that distance from obst
 the corridors allow and the radius only where they do not (planner.clearance_path). The
 emergency routes use it (0.5 m: a vehicle that loses a rotor strays up to ~0.6 m in the first
 second, ``veg bench faults``). Mission legs do not by default: with 0.5 m the maze fault
-trials recover 9/10 instead of 8/10, but in 2 of the 20 ``veg bench maze`` flights the map
-built in flight then closed a 0.9 m gap beside an object (path-dependent landmark noise), so
-the default waits for a sturdier map.
+trials recover 9/10 instead of 8/10 (``veg bench faults --clearance 0.5``), but 1 of the 20
+``veg bench maze --clearance 0.5`` flights fails (20/20 by default): the map built in flight
+closes a narrow gap beside an object (path-dependent landmark noise), so the default waits
+for a sturdier map.
 """
 
 from __future__ import annotations
