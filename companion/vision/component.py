@@ -49,7 +49,7 @@ class VisionComponent:
         self.wrong_size = 0  # frames refused: not the calibration's size
         self.submitted = 0
         self.no_pose = 0  # frames taken while the FC's pose was unknown or stale
-        self.reported = 0  # messages forwarded
+        self.reported = 0  # the worker's reports forwarded
         self._pos: np.ndarray | None = None
         self._q: np.ndarray | None = None
         self._pose_s = -1e9
@@ -67,7 +67,10 @@ class VisionComponent:
                 self._pos = np.array([m.x, m.y, m.z], dtype=float)
                 self._pose_s = now_s
             elif kind == "ATTITUDE_QUATERNION":
-                self._q = np.array([m.q1, m.q2, m.q3, m.q4], dtype=float)
+                q = np.array([m.q1, m.q2, m.q3, m.q4], dtype=float)
+                n = float(np.linalg.norm(q))
+                # a degenerate or non-finite quaternion is no attitude: keep the last one
+                self._q = q / n if np.isfinite(n) and n > 0.5 else self._q
 
     def step(self, now_s: float, inbox: Sequence[Any]) -> list[Any]:
         """Forward finished frames' reports; offer the newest frame when one is due."""
@@ -75,11 +78,11 @@ class VisionComponent:
         out: list[Any] = []
         for packed in self.worker.poll():
             out.append(self._codec.decode(packed))
+        self.reported += len(out)
         if not self.worker.alive and not self._worker_lost:
             self._worker_lost = True
             out.append(self._mav.MAVLink_statustext_message(
                 MAV_SEVERITY_WARNING, b"vision: worker stopped, flying on without vision"))
-        self.reported += len(out)
         if now_s < self._next_s:
             return out
         frame = self.grab()
@@ -98,8 +101,8 @@ class VisionComponent:
         if self._pos is None or self._q is None or now_s - self._pose_s > POSE_MAX_AGE_S:
             self.no_pose += 1
             return out
-        w, x, y, z = self._q  # MAVLink's q1..q4: w, x, y, z (body FRD -> NED)
-        r_ned_body = Rotation.from_quat([x, y, z, w]).as_matrix()
+        qw, qx, qy, qz = self._q  # MAVLink's q1..q4: w, x, y, z (body FRD -> NED)
+        r_ned_body = Rotation.from_quat([qx, qy, qz, qw]).as_matrix()
         cam_ned = self._pos + r_ned_body @ self.t_body_cam
         yaw = float(np.arctan2(r_ned_body[1, 0], r_ned_body[0, 0]))
         pose = (r_ned_body @ self.r_body_cam, cam_ned, self._pos.copy(), yaw)

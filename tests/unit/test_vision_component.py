@@ -120,6 +120,11 @@ def test_vision_component_puts_the_fc_pose_on_frames_and_reports_detections(tmp_
             if worker.busy:
                 time.sleep(0.02)
         assert comp.submitted >= 2 and "VEG_DETECTION" in kinds
+        # a degenerate attitude on the link is no attitude: the last good one stays
+        bad = _fc_pose(2.0, 1.0, -1.5)[1]
+        bad.q1 = bad.q2 = bad.q3 = bad.q4 = 0.0
+        comp.step(now + 0.01, [bad])
+        assert np.allclose(comp._q, [1.0, 0.0, 0.0, 0.0])
         # the FC's pose goes stale: frames are kept back, not stamped with an old pose
         queue.append(Frame(9, 0.9, frames[0]))
         assert comp.step(now + 5.0, []) == [] and comp.no_pose == 2
