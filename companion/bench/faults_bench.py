@@ -44,6 +44,7 @@ from companion.fdi.emergency import (
 )
 from companion.fdi.model import RotorModel
 from companion.fdi.samples import FcSampleCollator
+from companion.mapping.navigator import PREFERRED_CLEARANCE_M
 from companion.missionrun import polyline_distances
 from sitl.lockstep import Lockstep, LockstepConfig
 
@@ -391,7 +392,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
             print(f"fault-free {kind}: {seg_s:.0f} s, false alarms model "
                   f"{fa[-1]['alarms_model']} threshold {fa[-1]['alarms_threshold']}", flush=True)
     m = _summarise(rows, fa, n, fa_min)
-    m["maze_route_clearance_m"] = clearance_m or 0.0  # 0: the navigator's default
+    m["maze_route_clearance_m"] = clearance_m or PREFERRED_CLEARANCE_M
     path = write_result("faults", m, seed)
     print(f"figures: {out_dir}/timeline_*.png")
     print_provenance(seed, path)

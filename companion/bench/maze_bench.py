@@ -126,8 +126,10 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
         vals = [r[name] for r in rows if name in r and np.isfinite(r[name])]
         return float(np.mean(vals)) if vals else math.nan
 
+    from companion.mapping.navigator import PREFERRED_CLEARANCE_M
+
     m: dict[str, float] = {"trials": n, "successes": len(ok), "success_rate": len(ok) / n,
-                           "leg_clearance_m": clearance_m or 0.0,  # 0: the navigator's default
+                           "leg_clearance_m": clearance_m or PREFERRED_CLEARANCE_M,
                            "stage_ground_truth_in_loop": 1, "relocalizations": math.nan}
     for name in key:
         m[f"{name}_mean"] = mean(name)

@@ -52,9 +52,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.name not in TRIAL_BENCHES:
             raise VegError(f"--clearance applies to `veg bench {'|'.join(TRIAL_BENCHES)}`, "
                            f"not to {args.name!r}")
-        if not 0.35 < args.clearance <= 1.0:
-            raise VegError(f"--clearance {args.clearance:g}: give metres above the "
-                           "navigator's 0.35 m radius, at most 1")
+        if not 0.35 <= args.clearance <= 1.0:
+            raise VegError(f"--clearance {args.clearance:g}: give metres from the "
+                           "navigator's 0.35 m radius (shortest paths) to 1")
         kwargs["clearance_m"] = args.clearance
     for opt in ("coco", "faces"):
         if getattr(args, opt):
@@ -500,7 +500,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="maze: seeded mazes (20); faults: trials per scenario and FDI (10)")
     p.add_argument("--clearance", type=float, default=0.0,
                    help="maze, faults: the mission legs' preferred clearance from obstacles "
-                        "[m] (default: shortest paths at the navigator's 0.35 m radius)")
+                        "[m] (default the navigator's 0.5; 0.35: shortest paths at its radius)")
     p.add_argument("--coco", default="",
                    help="vision: a YOLO-format real-image set (default shared/data/coco128)")
     p.add_argument("--faces", default="",

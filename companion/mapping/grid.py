@@ -75,8 +75,11 @@ class OccupancyGrid:
         """Fuse one set of map points seen from ``camera_ned``; returns the hits used.
 
         Every ray clears the cells it crosses; only points inside the height band are hits
-        (floor and ceiling points carve free space but no walls). Non-finite points are
-        skipped.
+        (floor and ceiling points carve free space but no walls). A hit is placed half a
+        cell beyond its landmark along the ray: a landmark lies on a surface facing the
+        camera, and a face on a cell boundary would otherwise, with half its noisy points
+        on the near side, thicken by a cell (a 0.8 m gap beside an object closed at the
+        navigator's radius). Non-finite points are skipped.
         """
         pts = np.asarray(points_ned, dtype=float).reshape(-1, 3)
         lo, hi = self.spec.band_up_m
@@ -85,11 +88,16 @@ class OccupancyGrid:
         hit = np.zeros(self.logodds.shape, dtype=bool)
         rows, cols = self.logodds.shape
         used = 0
+        push = 0.5 * self.spec.cell_m
         for n, e, d in pts:
             if not (math.isfinite(n) and math.isfinite(e) and math.isfinite(d)):
                 continue
-            r, c = self.cell(n, e)
             in_band = lo <= -d <= hi
+            if in_band:  # the surface the landmark lies on: half a cell beyond it (notes)
+                dn, de = n - camera_ned[0], e - camera_ned[1]
+                k = push / max(math.hypot(dn, de), 1e-9)
+                n, e = n + k * dn, e + k * de
+            r, c = self.cell(n, e)
             rr, cc = raster_line(cam[0], cam[1], r, c)
             keep = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
             # the ray's cells before the end point are free; the end point is the landmark

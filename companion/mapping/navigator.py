@@ -22,14 +22,11 @@ obstacle (a waypoint drawn next to something the map has only now seen) is moved
 nearest free cell within ``goal_snap_m``; ``leg.goal`` is where the leg ends; a start in the
 margin is left by the shortest way out first.
 
-With ``prefer_clearance_m`` above the radius, paths keep that distance from obstacles where
-the corridors allow and the radius only where they do not (planner.clearance_path). The
-emergency routes use it (0.5 m: a vehicle that loses a rotor strays up to ~0.6 m in the first
-second, ``veg bench faults``). Mission legs do not by default: with 0.5 m the maze fault
-trials recover 9/10 instead of 8/10 (``veg bench faults --clearance 0.5``), but 1 of the 20
-``veg bench maze --clearance 0.5`` flights fails (20/20 by default): the map built in flight
-closes a narrow gap beside an object (path-dependent landmark noise), so the default waits
-for a sturdier map.
+Paths keep ``prefer_clearance_m`` (0.5 m) from obstacles where the corridors allow and the
+radius (0.35 m) only where they do not (planner.clearance_path): a vehicle that loses a rotor
+strays up to ~0.6 m in the first second, and one flying 0.35 m from a wall had no room for it
+(``veg bench faults``, maze: 9/10 recovered with 0.5 m legs, 8/10 with shortest-path legs,
+``--clearance 0.35``). ``prefer_clearance_m`` equal to the radius gives the shortest paths.
 """
 
 from __future__ import annotations
@@ -48,7 +45,7 @@ VEHICLE_RADIUS_M = 0.2  # airframe half-size (SITL's collision box: 0.16 m half-
 # half-diagonal; the margin below covers the rest and the tracking error)
 MARGIN_M = 0.15
 UNSEEN_MARGIN_M = 0.4  # stop this far short of the first unseen cell on the path
-PREFERRED_CLEARANCE_M = 0.5  # where the corridors allow, for routes that ask (module notes)
+PREFERRED_CLEARANCE_M = 0.5  # where the corridors allow (module notes)
 
 
 @dataclass
@@ -70,7 +67,7 @@ class Navigator:
                  method: str = "astar", switch_gain: float = 0.05,
                  goal_snap_m: float = 0.5, look_ahead_m: float = 0.8,
                  require_seen: bool = True,
-                 prefer_clearance_m: float = VEHICLE_RADIUS_M + MARGIN_M) -> None:
+                 prefer_clearance_m: float = PREFERRED_CLEARANCE_M) -> None:
         self.grid = grid
         self.v_max = v_max_m_s
         self.a_max = a_max_m_s2

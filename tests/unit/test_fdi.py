@@ -210,7 +210,7 @@ def test_emergency_routes_keep_clear_of_walls_and_out_of_unseen_space():
     start, goal = np.array([1.0, 1.0]), np.array([5.0, 1.0])
     plan = navigator_planner(nav)
     # normal: the shortest route at the navigator's radius (no preferred clearance)
-    wide, normal = plan(start, goal), nav.route(start, goal)
+    wide, normal = plan(start, goal), nav.route(start, goal, prefer_m=nav.radius_m)
     assert wide is not None and normal is not None
     assert nav.blocked().sum() == grid.blocked(nav.radius_m).sum()  # its cache is restored
 

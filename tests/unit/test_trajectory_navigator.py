@@ -164,8 +164,8 @@ def test_navigator_routes_keep_the_preferred_clearance_where_there_is_room():
             least = min(least, min(dist[r, c] for r, c in supercover(*ca, *cb)))
         return least
 
-    wide = nav.route(start, goal, prefer_m=0.5)
-    tight = nav.route(start, goal)  # the default: the shortest at the radius
-    assert least_clearance(wide) >= 0.5 - 0.1  # round the wall's end
-    assert least_clearance(tight) < 0.5 - 0.1  # the shortest hugs it
-    assert nav.radius_m == nav.prefer_clearance_m == 0.35  # route() restored them
+    wide = nav.route(start, goal)  # the default: 0.5 m where there is room
+    tight = nav.route(start, goal, prefer_m=nav.radius_m)  # the shortest at the radius
+    assert least_clearance(wide) >= nav.prefer_clearance_m - 0.1  # round the wall's end
+    assert least_clearance(tight) < nav.prefer_clearance_m - 0.1  # the shortest hugs it
+    assert nav.radius_m == 0.35 and nav.prefer_clearance_m == 0.5  # route() restored them
