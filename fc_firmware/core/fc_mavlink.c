@@ -261,6 +261,15 @@ static void handle_param_read(fc_state_t *st, const mavlink_message_t *msg) {
   send_param(st, index);
 }
 
+#define FINITE_MAX 3.0e38f /* a limit only inf exceeds: all_finite_within as "finite" */
+
+/* All of v[0..n) finite and within +-lim (NaN and inf fail). */
+static uint8_t all_finite_within(const float *v, uint8_t n, float lim) {
+  for (uint8_t i = 0; i < n; i++)
+    if (!fc_finitef(v[i]) || fc_absf(v[i]) > lim) return 0;
+  return 1;
+}
+
 /* Copy the consecutive float fields FIRST..LAST of a decoded payload struct to the start of
  * the float array DST (checked at compile time: they must fit). One memcpy instead of a copy
  * per field, which costs the AVR ~16 bytes of code per float. */
@@ -333,7 +342,7 @@ static uint8_t do_command(fc_state_t *st, uint16_t cmd, const float p[7]) {
     case MAV_CMD_NAV_LAND: return request_mode(st, FC_MODE_LAND);
     case MAV_CMD_NAV_RETURN_TO_LAUNCH: return request_mode(st, FC_MODE_RTL);
     case MAV_CMD_DO_SET_MODE:
-      if (!fc_finitef(p[0]) || !fc_finitef(p[1]) || !fc_finitef(p[2])) return MAV_RESULT_DENIED;
+      if (!all_finite_within(p, 3, FINITE_MAX)) return MAV_RESULT_DENIED;
       if (!((uint8_t)p[0] & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)) return MAV_RESULT_UNSUPPORTED;
       return request_mode(st, mode_from_px4((uint8_t)p[1], (uint8_t)p[2]));
     case VEG_CMD_DO_MOTOR_LOSS: {
@@ -351,15 +360,11 @@ static uint8_t do_command(fc_state_t *st, uint16_t cmd, const float p[7]) {
       return MAV_RESULT_ACCEPTED;
     }
     case MAV_CMD_SET_MESSAGE_INTERVAL: {
-      if (!fc_finitef(p[0]) || !fc_finitef(p[1])) return MAV_RESULT_DENIED;
+      if (!all_finite_within(p, 2, FINITE_MAX)) return MAV_RESULT_DENIED;
       uint8_t idx = stream_param_for(p[0]);
       if (idx == 0xFF) return MAV_RESULT_UNSUPPORTED;
       float hz = p[1] < 0.0f ? 0.0f : (p[1] == 0.0f ? -1.0f : 1e6f / p[1]);
-      if (hz < 0.0f) { /* 0: back to the default rate */
-        fc_params_t defaults;
-        fc_params_defaults(&defaults);
-        hz = defaults.value[idx];
-      }
+      if (hz < 0.0f) hz = fc_params_default(idx); /* 0: back to the default rate */
       return fc_params_set(&st->params, idx, hz) == 0 ? MAV_RESULT_ACCEPTED : MAV_RESULT_DENIED;
     }
     case MAV_CMD_REQUEST_MESSAGE:
@@ -426,12 +431,6 @@ static void handle_command_int(fc_state_t *st, const mavlink_message_t *msg) {
 #define POS_LIMIT_M 500.0f
 #define VEL_LIMIT_M_S 10.0f
 #define ACC_LIMIT_M_S2 15.0f
-
-static uint8_t all_finite_within(const float *v, uint8_t n, float lim) {
-  for (uint8_t i = 0; i < n; i++)
-    if (!fc_finitef(v[i]) || fc_absf(v[i]) > lim) return 0;
-  return 1;
-}
 
 static void handle_position_target(fc_state_t *st, const mavlink_message_t *msg) {
   mavlink_set_position_target_local_ned_t t;

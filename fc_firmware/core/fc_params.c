@@ -41,7 +41,7 @@ static const char *name_ptr(int index) {
 }
 
 void fc_params_defaults(fc_params_t *p) {
-  for (int i = 0; i < FC_PARAM_COUNT; i++) p->value[i] = FC_ROM_FLOAT(&fc_param_ranges[i].def);
+  for (int i = 0; i < FC_PARAM_COUNT; i++) p->value[i] = fc_params_default(i);
 }
 
 void fc_params_name(int index, char out[17]) {
@@ -71,6 +71,7 @@ int fc_params_find(const char *name) {
 
 uint8_t fc_params_type(int index) { return FC_ROM_BYTE(&fc_param_types[index]); }
 float fc_params_min(int index) { return FC_ROM_FLOAT(&fc_param_ranges[index].lo); }
+float fc_params_default(int index) { return FC_ROM_FLOAT(&fc_param_ranges[index].def); }
 float fc_params_max(int index) { return FC_ROM_FLOAT(&fc_param_ranges[index].hi); }
 
 static int valid_value(int index, float value) {

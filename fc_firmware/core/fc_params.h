@@ -96,6 +96,7 @@ void fc_params_name(int index, char out[17]);
 uint8_t fc_params_type(int index);
 float fc_params_min(int index);
 float fc_params_max(int index);
+float fc_params_default(int index);
 /* 0 on success; -1 unknown index; -2 out of range, NaN/inf or not whole for INT. */
 int fc_params_set(fc_params_t *p, int index, float value);
 void fc_params_serialize(const fc_params_t *p, uint8_t out[FC_PARAM_STORE_BYTES]);

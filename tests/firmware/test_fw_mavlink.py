@@ -175,3 +175,10 @@ def test_set_message_interval_changes_a_stream_rate(sim):
     assert math.isclose(sim.fw.param("SR_IMU_HZ"), 50.0)
     # faster than the loop is refused
     assert sim.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_HIGHRES_IMU, 2000) != 0
+    # -1 stops the stream, 0 puts back the default rate (MAVLink's SET_MESSAGE_INTERVAL)
+    assert sim.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_HIGHRES_IMU, -1) == 0
+    assert sim.fw.param("SR_IMU_HZ") == 0.0
+    assert sim.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_HIGHRES_IMU, 0) == 0
+    assert math.isclose(sim.fw.param("SR_IMU_HZ"), 100.0)
+    assert sim.command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_HIGHRES_IMU,
+                       float("inf")) != 0  # a non-finite interval is refused
