@@ -20,6 +20,7 @@ listening; every alarm there is false.
 
 from __future__ import annotations
 
+import csv
 import math
 import tempfile
 from dataclasses import dataclass, field
@@ -350,6 +351,23 @@ def _plot_timeline(path: Path, tr: dict) -> None:
     plt.close(fig)
 
 
+TRIAL_COLUMNS = ("scenario", "detector", "seed", "motor", "thrust_left", "wind_m_s",
+                 "t_fault_s", "detected", "detection_s", "identified", "loss_at_alarm",
+                 "loss_est", "motor_loss_mode", "zone", "route_m", "route_dev_max_m",
+                 "touchdown_offset_m", "touchdown_vz_m_s", "upright", "collisions",
+                 "later_reports", "recovered")
+
+
+def _write_trials(path: Path, rows: list[dict]) -> None:
+    """One row per trial (what the tables summarise), for finding the one that failed."""
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, TRIAL_COLUMNS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (round(v, 4) if isinstance(v, float) else v)
+                        for k, v in r.items() if k in TRIAL_COLUMNS})
+
+
 def _mean(rows, key) -> float:
     vals = [r[key] for r in rows if key in r and r[key] == r[key]]
     return float(np.mean(vals)) if vals else math.nan
@@ -394,7 +412,15 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
     m = _summarise(rows, fa, n, fa_min)
     m["maze_route_clearance_m"] = clearance_m or PREFERRED_CLEARANCE_M
     path = write_result("faults", m, seed)
-    print(f"figures: {out_dir}/timeline_*.png")
+    _write_trials(out_dir / "trials.csv", rows)
+    for r in rows:
+        if r["detector"] == "model" and not r["recovered"]:
+            why = [k for k, bad in (("collision", r["collisions"]),
+                                    ("not upright", not r["upright"]),
+                                    ("offset > 0.3 m", r.get("touchdown_offset_m", math.inf) > 0.3),
+                                    ("wrong rotor", not r.get("correct", 0))) if bad]
+            print(f"not recovered (model): {r['scenario']} seed {r['seed']}: {', '.join(why)}")
+    print(f"per trial: {out_dir}/trials.csv; figures: {out_dir}/timeline_*.png")
     print_provenance(seed, path)
     return m
 

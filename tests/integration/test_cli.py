@@ -171,6 +171,14 @@ def test_bench_faults_quick_compares_both_detectors(tmp_path):
     assert m["model_false_alarms"] == 0
     assert "paper Table 8" in r.stdout and "paper Table 13" in r.stdout
     assert len(list((tmp_path / "bench" / "faults").glob("timeline_*.png"))) == 4
+    import csv
+
+    with (tmp_path / "bench" / "faults" / "trials.csv").open() as f:
+        trials = list(csv.DictReader(f))
+    assert len(trials) == 4 * 2 * 2  # scenarios x detectors x trials: one row each
+    assert {t["scenario"] for t in trials} == {"hover", "line", "turn", "maze"}
+    assert sum(int(t["recovered"]) for t in trials if t["detector"] == "model") == \
+        sum(m[f"{s}_model_recovered"] for s in ("hover", "line", "turn", "maze"))
 
 
 @pytest.mark.slow
