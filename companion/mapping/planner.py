@@ -113,7 +113,10 @@ def clearance_path(clearance_m: np.ndarray, start: tuple[int, int], goal: tuple[
                    radius_m: float, prefer_m: float,
                    weight: float = CLEARANCE_WEIGHT) -> GridPath | None:
     """Cheapest 8-connected path that never comes within ``radius_m`` of an obstacle and
-    pays for each metre flown closer than ``prefer_m``.
+    pays for each metre flown closer than ``prefer_m``. Its diagonal moves may pass a
+    blocked cell's corner (MCP_Geometric's move set, ``corner_cut=True`` of
+    :func:`shortest_path`): on an inflated grid that comes at most half a cell diagonal
+    (0.07 m at 0.1 m cells) closer than ``radius_m``.
 
     Parameters
     ----------
