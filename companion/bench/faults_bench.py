@@ -88,8 +88,8 @@ class _MazeRoute:
         from companion.mapping.navigator import Navigator
         from companion.missionrun import surveyed_grid
 
-        kw = {"prefer_clearance_m": clearance_m} if clearance_m else {}
-        self.nav = Navigator(surveyed_grid(world), v_max_m_s=0.8, require_seen=False, **kw)
+        self.nav = Navigator(surveyed_grid(world), v_max_m_s=0.8, require_seen=False,
+                             prefer_clearance_m=clearance_m or PREFERRED_CLEARANCE_M)
         self.t0 = t0_s
         if not self.nav.plan(t0_s, tuple(pos_ned), (*world.goal, -ALT_M)):
             raise RuntimeError(f"maze seed {world.seed}: {self.nav.reason}")

@@ -58,7 +58,7 @@ def _true_shortest_m(world, start_ne, radius_m) -> float:
 def trial(seed: int, out_dir=None, clearance_m: float | None = None) -> dict:
     """One maze flight; returns its metrics. ``clearance_m``: the legs' preferred clearance
     from obstacles (None: the navigator's default, shortest paths at its radius)."""
-    from companion.mapping.navigator import Navigator
+    from companion.mapping.navigator import PREFERRED_CLEARANCE_M, Navigator
     from companion.mission.executor import MissionExecutor
     from companion.mission.protocol import MissionStore
     from companion.mission.schema import Origin
@@ -70,7 +70,7 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None) -> dict:
         world = sim.vehicle.world
         grid = world_grid(world)
         nav = Navigator(grid, v_max_m_s=0.8,
-                        **({"prefer_clearance_m": clearance_m} if clearance_m else {}))
+                        prefer_clearance_m=clearance_m or PREFERRED_CLEARANCE_M)
         origin = Origin()
         ex = MissionExecutor(MissionStore(mission=_items(world, origin)), origin, 0.8,
                              navigator=nav)

@@ -89,6 +89,8 @@ class Navigator:
         self.acc_ff = (0.0, 0.0, 0.0)  # acceleration feed-forward of the last setpoint
         self._next_replan_s = 0.0
         self._clearance: dict[bool, tuple[int, np.ndarray]] = {}  # known_only -> (version, m)
+        self._blocked_key: tuple | None = None
+        self._blocked: np.ndarray | None = None
         self.map_version = 0  # bump after changing the grid (update_map does)
         self._checked_version = 0  # map version the path was last checked against
 
@@ -109,8 +111,13 @@ class Navigator:
         return dist
 
     def blocked(self) -> np.ndarray:
-        """The inflated grid: cells within the navigator's radius of an obstacle."""
-        return self.clearance() <= self.radius_m + 1e-9
+        """The inflated grid: cells within the navigator's radius of an obstacle (cached
+        until the map, the radius or ``known_only`` changes)."""
+        key = (self.map_version, self.radius_m, self.known_only)
+        if self._blocked_key != key:
+            self._blocked = self.clearance() <= self.radius_m + 1e-9
+            self._blocked_key = key
+        return self._blocked
 
     def why_not_free(self, n: float, e: float) -> str | None:
         """Why the vehicle's centre cannot be at (n, e), or None if it can."""

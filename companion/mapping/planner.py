@@ -139,7 +139,8 @@ def clearance_path(clearance_m: np.ndarray, start: tuple[int, int], goal: tuple[
     if d.ndim != 2:
         raise VegError(f"planner: the clearance map must be 2-D, got shape {d.shape}")
     s, g = tuple(map(int, start)), tuple(map(int, goal))
-    _index(s, d.shape, "start"), _index(g, d.shape, "goal")
+    _index(s, d.shape, "start")  # out-of-grid cells: a VegError naming which
+    _index(g, d.shape, "goal")
     band = max(prefer_m - radius_m, 1e-9)
     cost = 1.0 + weight * np.clip((prefer_m - d) / band, 0.0, 1.0) ** 2
     cost[d <= radius_m + 1e-9] = np.inf

@@ -39,6 +39,11 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(img, dtype=np.uint8)
 
 
+def from_opencv(img: np.ndarray, colour: bool) -> np.ndarray:
+    """An OpenCV (BGR) capture as a frame's image: BGR kept for ``colour``, else grey."""
+    return np.ascontiguousarray(img) if colour else to_grey(img[..., ::-1])
+
+
 def read_timestamps(path: str | Path) -> np.ndarray:
     """Frame times [s] from a text file: one per line, ``t`` or ``index,t`` (``#`` comments)."""
     p = Path(path)
@@ -89,8 +94,7 @@ class VideoFileSource:
         ok, img = self.cap.read()
         if not ok or self.seq >= len(self.times):
             return None
-        f = Frame(self.seq, float(self.times[self.seq]),
-                  np.ascontiguousarray(img) if self.colour else to_grey(img[..., ::-1]))
+        f = Frame(self.seq, float(self.times[self.seq]), from_opencv(img, self.colour))
         self.seq += 1
         return f
 
@@ -126,8 +130,7 @@ class V4L2Source:
         t = time.monotonic()
         if not ok:
             return None
-        f = Frame(self.seq, t, np.ascontiguousarray(img) if self.colour
-                  else to_grey(img[..., ::-1]))
+        f = Frame(self.seq, t, from_opencv(img, self.colour))
         self.seq += 1
         return f
 
