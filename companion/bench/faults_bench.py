@@ -213,8 +213,6 @@ def _fly_trial(sim: Lockstep, scenario: str, seed: int, detector: str, motor: in
                     else math.nan)
             out["loss_est"] = float(loss)
             ml_mode = not (loss < LOSS_FOR_MOTOR_LOSS_MODE)  # NaN (no estimate): motor-loss
-            if ml_mode:
-                sim.command(sim.mav.VEG_CMD_DO_MOTOR_LOSS, rep.motor, 0)
             out["motor_loss_mode"] = int(ml_mode)
             twr = thrust_to_weight(model, rep.motor, 1.0 if ml_mode else loss)
             pos, vel = sim.vehicle.state.pos_m.copy(), sim.vehicle.state.vel_m_s.copy()
@@ -223,8 +221,14 @@ def _fly_trial(sim: Lockstep, scenario: str, seed: int, detector: str, motor: in
             emergency = EmergencyLanding(choice, pos, sim.t_s, twr, cfg, vel)
             out["zone"] = choice.zone.name
             out["route_m"] = choice.route_m
-            continue
+            if ml_mode:  # the command, then the route's first target in the same UART
+                # batch, as the FDI component sends them (companion/fdi/component.py)
+                sim.send(sim.mav.MAVLink_command_long_message(
+                    1, 1, sim.mav.VEG_CMD_DO_MOTOR_LOSS, 0, rep.motor, 0, 0, 0, 0, 0, 0))
         if emergency is not None:
+            if out["motor_loss_mode"] and "motor_loss_entered_s" not in out \
+                    and sim.mode() == "MOTOR_LOSS":
+                out["motor_loss_entered_s"] = sim.t_s - t0 - t_fault
             pos, vel = emergency.target(sim.t_s)
             st = sim.vehicle.state
             if sim.t_s - emergency.t0 < emergency.t_cruise_end:
@@ -353,9 +357,9 @@ def _plot_timeline(path: Path, tr: dict) -> None:
 
 TRIAL_COLUMNS = ("scenario", "detector", "seed", "motor", "thrust_left", "wind_m_s",
                  "t_fault_s", "detected", "detection_s", "identified", "loss_at_alarm",
-                 "loss_est", "motor_loss_mode", "zone", "route_m", "route_dev_max_m",
-                 "touchdown_offset_m", "touchdown_vz_m_s", "upright", "collisions",
-                 "later_reports", "recovered")
+                 "loss_est", "motor_loss_mode", "motor_loss_entered_s", "zone", "route_m",
+                 "route_dev_max_m", "touchdown_offset_m", "touchdown_vz_m_s", "upright",
+                 "collisions", "later_reports", "recovered")
 
 
 def _write_trials(path: Path, rows: list[dict]) -> None:

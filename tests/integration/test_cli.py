@@ -107,7 +107,8 @@ def _bench(tmp_path, name: str, *args: str):
     import os
 
     env = {**os.environ, "VEG_RESULTS_DIR": str(tmp_path)}
-    r = veg("bench", name, *args, env=env)
+    # a hang guard, not a timing check: `bench faults --quick` takes 2-3 min on a 2-core VM
+    r = veg("bench", name, *args, env=env, timeout=600)
     assert r.returncode == 0, r.stderr
     return r, json.loads((tmp_path / "bench" / f"{name}.json").read_text())["metrics"]
 

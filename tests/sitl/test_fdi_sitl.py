@@ -22,6 +22,8 @@ def test_total_rotor_loss_in_hover_is_found_and_landed_on_the_zone():
     assert r["correct"] == 1 and r["detection_s"] <= 0.1
     assert r["loss_est"] > 0.8
     assert r["motor_loss_mode"] == 1
+    # the FC took the command: motor-loss mode within 0.2 s of the fault
+    assert 0.0 < r["motor_loss_entered_s"] <= 0.2
     assert r["upright"] == 1 and r["touchdown_vz_m_s"] <= 1.0
     assert r["touchdown_offset_m"] <= 0.3
 
