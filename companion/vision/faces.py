@@ -9,7 +9,10 @@ Mahalanobis distance to each enrolled person, with a calibrated unknown-rejectio
   transform onto fixed eye points) was tried and dropped: it found both eyes in 2/3 of the
   ORL faces only, and the mix of eye-aligned and box-aligned crops lowered the closed-set
   accuracy from 97 % to 94 %.
-* Model: PCA on the enrolled crops (eigenfaces, Turk & Pentland 1991; ``cv2.PCACompute2``),
+* Model: PCA on the enrolled crops and their mirror images (virtual samples; on ORL, ``veg
+  faces eval``, 10 splits: false positives 4.8 % -> 3.9 %, closed-set accuracy 96.7 % ->
+  97.6 %, accuracy with rejection 80.7 % -> 80.3 %) (eigenfaces, Turk & Pentland 1991;
+  ``cv2.PCACompute2``),
   then in that subspace the distance of a face to a person's mean under the pooled
   within-person covariance, shrunk toward its diagonal (Mahalanobis; the shrinkage keeps it
   invertible with a few images per person). The face is the nearest person if the squared
@@ -121,6 +124,10 @@ class FaceModel:
         if n_cls < 1 or n < n_cls + 1:
             raise VegError(f"faces: {n} enrolled faces of {n_cls} people are too few "
                            "(at least one more face than people)")
+        # each enrolled face also enrols its mirror image (a virtual sample: faces are
+        # close to symmetric, so it adds pose and lighting variation of the same person)
+        mirrored = np.asarray(crops)[:, :, ::-1].reshape(n, -1).astype(np.float32)
+        x, labels, n = np.concatenate([x, mirrored]), np.concatenate([labels, labels]), 2 * n
         mean, vecs, vals = cv2.PCACompute2(x, mean=None)
         vals = vals.ravel()
         cum = np.cumsum(vals) / vals.sum()
