@@ -296,10 +296,10 @@ class VioBackend:
             pt = gtsam.triangulatePoint3(cams, self.K, meas, 1e-9, True)
         except RuntimeError:
             return None
-        rays = [(pt - np.asarray(cp.translation())) / max(
-            np.linalg.norm(pt - np.asarray(cp.translation())), 1e-9) for cp in cams]
-        widest = max(math.degrees(math.acos(float(np.clip(np.dot(a, b), -1.0, 1.0))))
-                     for a in rays for b in rays)
+        rays = np.array([pt - np.asarray(cp.translation()) for cp in cams])
+        rays /= np.maximum(np.linalg.norm(rays, axis=1, keepdims=True), 1e-9)
+        # the widest angle between any two rays is the arccos of their smallest cosine
+        widest = math.degrees(math.acos(float(np.clip((rays @ rays.T).min(), -1.0, 1.0))))
         if widest < c.min_ray_angle_deg:
             return None  # too little baseline: the depth is not determined
         for cam_pose, (_, pp) in zip(cams, obs, strict=True):

@@ -30,6 +30,10 @@ import numpy as np
 from companion.vio.calibration import CameraCalibration
 from companion.vio.sources import Frame
 
+#: pixels around a grid cell given to the corner detector (its 3 x 3 Sobel and block windows
+#: need 2)
+CELL_MARGIN_PX = 4
+
 
 @dataclass(frozen=True)
 class TrackerConfig:
@@ -99,12 +103,20 @@ class FeatureTracker:
             for gx in range(cols):
                 x0, x1 = gx * w // cols, (gx + 1) * w // cols
                 y0, y1 = gy * h // rows, (gy + 1) * h // rows
-                cell_mask = np.zeros_like(mask)
-                cell_mask[y0:y1, x0:x1] = mask[y0:y1, x0:x1]
-                pts = cv2.goodFeaturesToTrack(img, per_cell, self.cfg.quality,
+                # on the cell and a margin only: the corner response of the whole image for
+                # every cell was 12 times the work (a quarter of the frame time). The margin
+                # (> the Sobel + block window) gives the cell's corners the same response
+                # as in the whole image; the mask keeps them in the cell, and the quality
+                # level is, as before, relative to the best corner in the mask.
+                px0, py0 = max(x0 - CELL_MARGIN_PX, 0), max(y0 - CELL_MARGIN_PX, 0)
+                px1, py1 = min(x1 + CELL_MARGIN_PX, w), min(y1 + CELL_MARGIN_PX, h)
+                cell_mask = np.zeros((py1 - py0, px1 - px0), dtype=np.uint8)
+                cell_mask[y0 - py0:y1 - py0, x0 - px0:x1 - px0] = mask[y0:y1, x0:x1]
+                pts = cv2.goodFeaturesToTrack(np.ascontiguousarray(img[py0:py1, px0:px1]),
+                                              per_cell, self.cfg.quality,
                                               self.cfg.min_distance_px, mask=cell_mask)
                 if pts is not None:
-                    found.append(pts.reshape(-1, 2))
+                    found.append(pts.reshape(-1, 2) + np.array([px0, py0], dtype=np.float32))
         if not found:
             return np.zeros((0, 2), dtype=np.float32)
         pts = np.concatenate(found).astype(np.float32)
