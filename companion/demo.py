@@ -34,6 +34,7 @@ from rich.console import Console
 
 from companion.bench.results import print_table
 from companion.errors import VegError
+from companion.interrupts import Interrupts
 from companion.link.transports import open_transport
 from companion.missionrun import plot_flight, polyline_distances
 
@@ -104,8 +105,10 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     gt = GroundTruthWriter(run_dir / "groundtruth.csv")
     sim.ticks_hook.append(lambda s: gt.write(s) if s.step_count % 100 == 0 else None)
     wall0 = time.monotonic()
+    stop = Interrupts().__enter__()  # left in the finally clause below
 
     def pace() -> None:
+        stop.check()  # a Ctrl-C that an extension swallowed is raised here, at a tick
         if math.isfinite(speed):
             ahead = sim.t_s / speed - (time.monotonic() - wall0)
             if ahead > 0:
@@ -185,6 +188,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     except RuntimeError:
         ok = False
     except KeyboardInterrupt:  # Ctrl-C (or SIGTERM): land, then write what ran
+        stop.acknowledge()
         ok, interrupted = False, True
         console.print(f"  [yellow]interrupted[/] at t={sim.t_s:5.1f} s: landing where it is")
         executor.abort("interrupted by the user")
@@ -195,8 +199,10 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
             steps.append(("interrupted; landed and disarmed", not sim.fw.debug().armed,
                           round(sim.t_s, 2)))
         except KeyboardInterrupt:  # a second Ctrl-C: stop at once, still write the report
+            stop.acknowledge()
             steps.append(("interrupted twice: stopped in the air", False, round(sim.t_s, 2)))
     finally:
+        stop.__exit__(None, None, None)
         gt.close()
         if camera is not None:
             camera.close()
