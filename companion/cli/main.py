@@ -663,23 +663,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _stop_on_sigterm() -> None:
-    """SIGTERM stops a run like Ctrl-C does, so summaries, logs and ground truth get written."""
-    import signal
-
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, handler)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``veg`` console script."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    _stop_on_sigterm()
-    try:
-        return int(args.func(args) or 0)
+    from companion.interrupts import Interrupts
+
+    try:  # SIGTERM stops a run like Ctrl-C does: summaries, logs and ground truth get written
+        with Interrupts():
+            return int(args.func(args) or 0)
     except VegError as err:
         print(f"veg: error: {err}", file=sys.stderr)
         return EXIT_USAGE
