@@ -1,10 +1,11 @@
 """Record a SITL flight for VIO: camera frames, the FC's HIGHRES_IMU stream and ground truth.
 
-The vehicle flies the maze-survey mission through the companion's executor on the real
-firmware (position from mocap, as the FC needs one to fly); the camera renders at its frame
-rate from the true pose; the IMU samples are the FC's HIGHRES_IMU messages (FC clock, the
-mean over each 10 ms, as the companion receives them over the UART). VIO then runs on the
-recording, so it can be developed and benchmarked before it closes the loop.
+The vehicle flies a world's survey mission (maze, hall, field) through the companion's
+executor on the real firmware (position from mocap, as the FC needs one to fly); the camera
+renders at its frame rate from the true pose; the IMU samples are the FC's HIGHRES_IMU
+messages (FC clock, the mean over each 10 ms, as the companion receives them over the
+UART). VIO then runs on the recording, so it can be developed and benchmarked before it
+closes the loop.
 """
 
 from __future__ import annotations
@@ -37,9 +38,29 @@ class VioRecording:
 
 
 def record_flight(seed: int = 0, width: int = 640, height: int = 480, workers: int = 2,
-                  max_s: float = 60.0, hover_s: float = 2.0) -> VioRecording:
-    """Fly the maze-survey mission in the seeded maze and record it (see the module notes)."""
-    from companion.demo import MISSION_FILE
+                  max_s: float = 60.0, hover_s: float = 2.0, world: str = "maze",
+                  speed_m_s: float | None = None) -> VioRecording:
+    """Fly the world's survey mission (``missions/<world>_survey.yaml``) in the seeded world
+    and record it (see the module notes).
+
+    Parameters
+    ----------
+    seed
+        World and noise seed.
+    width, height
+        Camera image size [px].
+    workers
+        Render processes.
+    max_s
+        The flight is recorded for at most this long after take-off is commanded [s].
+    hover_s
+        Time on the ground, still, before the mission starts [s].
+    world
+        ``maze``, ``hall`` or ``field``.
+    speed_m_s
+        Cruise speed instead of the mission file's.
+    """
+    from companion.demo import mission_file
     from companion.mapping.navigator import Navigator
     from companion.mission.convert import mission_items
     from companion.mission.executor import MissionExecutor
@@ -51,8 +72,8 @@ def record_flight(seed: int = 0, width: int = 640, height: int = 480, workers: i
 
     model = CameraModel(width, height)
     rec = VioRecording(calibration=model.calibration())
-    sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world="maze"))
-    pool = CameraPool("maze", seed, model, workers=workers)
+    sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world=world))
+    pool = CameraPool(world, seed, model, workers=workers)
     period = 1.0 / model.fps
     state = {"next_frame": 0.0, "imu_seen": 0}
 
@@ -79,7 +100,9 @@ def record_flight(seed: int = 0, width: int = 640, height: int = 480, workers: i
         sim.ticks_hook.append(on_tick)
         sim.wait_healthy(5)
         sim.run(hover_s)  # on the ground, still: the IMU's view of gravity and its biases
-        mission = load_mission(MISSION_FILE)
+        mission = load_mission(mission_file(world))
+        if speed_m_s is not None:
+            mission = mission.model_copy(update={"speed_m_s": float(speed_m_s)})
         nav = Navigator(world_grid(sim.vehicle.world), v_max_m_s=mission.speed_m_s)
         ex = MissionExecutor(MissionStore(mission=mission_items(mission)), mission.origin,
                              mission.speed_m_s, navigator=nav)

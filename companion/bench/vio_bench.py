@@ -1,19 +1,35 @@
-"""``veg bench vio``: VIO accuracy and cost on a recorded SITL flight.
+"""``veg bench vio``: VIO accuracy and cost on recorded SITL flights, beside a vision-only
+baseline.
 
-The maze-survey mission is flown in SITL (real firmware, mocap for the FC) and recorded:
-640 x 480 camera at 10 Hz (the paper's Pi Camera setting) rendered at the true pose, and the
-FC's 100 Hz HIGHRES_IMU as the companion receives it. VIO (companion.vio: OpenCV front end,
-GTSAM fixed-lag back end) then runs on the recording. Accuracy: position error against the
-ground truth at every output (no alignment: VIO's world is the start pose, gravity from the
-accelerometer at rest), RMSE, max, final, drift per metre flown. Cost: per-frame latency
-(front + back end) and process memory on this machine; the paper's Pi 4 figures (ORB-SLAM3
-at 10 Hz, 25 % CPU, 220 MB; Table 5 and 10) are printed beside them, not compared as if the
-machines were the same. Writes results/bench/vio.{json,png}.
+Each scenario flies a world's survey mission in SITL (real firmware, mocap for the FC: VIO
+is scored offline, it does not steer) and records it: the camera at 10 Hz (the paper's Pi
+Camera rate) rendered at the true pose, the FC's 100 Hz HIGHRES_IMU as the companion gets it.
+Scenarios: the maze slow (0.5 m/s) and aggressive (1.0 m/s), the hall (0.8 m/s), the open
+field (1.5 m/s); each flight is recorded for at most ``FLIGHT_S`` after take-off. On each
+recording, the same front end (companion.vio.frontend) feeds
+
+* VIO (companion.vio.backend: GTSAM fixed-lag smoother with preintegrated IMU factors),
+  given the start pose as the vehicle knows its home point, and
+* the vision-only baseline (companion.vio.vo_baseline: frame-to-frame monocular VO, no
+  IMU, so no metric scale and no gravity).
+
+Metrics (companion.vio.metrics, evo): ATE RMSE after SE3 alignment (no scale fitting) and
+after Sim3, unaligned error (what the FC gets), RPE over 1 m of path, scale error, VIO
+resets, VO tracking losses; per-frame latency (front + back end) and process CPU time per
+frame on this machine, and what that is as a share of one core at 10 Hz. VIO is scored on
+body poses, the baseline on camera poses (its own frame). Relocalisation (issue 6 item 4) is
+not built: there is no relocalisation count to report. The paper's Pi 4 figures (ORB-SLAM3
+at 10 Hz, 25-30 % CPU, 220 MB; Tables 5 and 10) are printed beside, not compared as if the
+machines were the same. Writes results/bench/vio.json and one figure per scenario,
+results/bench/vio_<scenario>.png.
 """
 
 from __future__ import annotations
 
+import itertools
 import resource
+import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -21,75 +37,179 @@ from companion.bench.results import RESULTS_DIR, print_provenance, print_table, 
 
 PAPER = {"rate": "10 Hz", "cpu": "25-30 % of a Pi 4", "memory": "220 MB",
          "relocalizations": "1-2 per run", "accuracy": "not reported"}
+FLIGHT_S = 60.0  # each flight recorded for this long at most after take-off [s]
+CAMERA_HZ = 10.0
 
 
-def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
-    """Record, run VIO, print the table, write JSON and the figure."""
+@dataclass(frozen=True)
+class Scenario:
+    """One recorded flight."""
+
+    name: str
+    world: str
+    speed_m_s: float
+
+
+SCENARIOS = (Scenario("maze_slow", "maze", 0.5), Scenario("maze_aggressive", "maze", 1.0),
+             Scenario("hall", "hall", 0.8), Scenario("field", "field", 1.5))
+QUICK = (Scenario("maze", "maze", 0.8),)
+
+
+def _cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _camera_poses(a: dict, calib) -> tuple[np.ndarray, np.ndarray]:
+    """Ground-truth camera centres and orientations (w x y z) from the body poses."""
+    from scipy.spatial.transform import Rotation
+
+    r_wb = Rotation.from_quat(a["gt_q"], scalar_first=True)
+    centres = a["gt_pos"] + r_wb.apply(calib.t_body_cam)
+    q = (r_wb * Rotation.from_matrix(calib.r_body_cam)).as_quat(scalar_first=True)
+    return centres, q
+
+
+def _run_baseline(a: dict, calib) -> tuple[object, float, float]:
+    """The vision-only VO on the recording: (trajectory, ms per frame, CPU ms per frame)."""
+    from companion.vio.frontend import FeatureTracker
+    from companion.vio.offline import tracker_config_for
+    from companion.vio.sources import Frame
+    from companion.vio.vo_baseline import FrameToFrameVO
+
+    tracker = FeatureTracker(calib, tracker_config_for(calib.width))
+    vo = FrameToFrameVO(focal_px=0.5 * (calib.fx + calib.fy))
+    lat = []
+    cpu0 = _cpu_s()
+    for i, (t, img) in enumerate(zip(a["frames_t"], a["frames"], strict=True)):
+        t0 = time.perf_counter()
+        vo.process(tracker.process(Frame(i, float(t), img)))
+        lat.append((time.perf_counter() - t0) * 1e3)
+    cpu_ms = (_cpu_s() - cpu0) * 1e3 / max(len(lat), 1)
+    return vo, float(np.mean(lat)), cpu_ms
+
+
+def _score(scn: Scenario, w: int, h: int, seed: int) -> tuple[dict[str, float], dict]:
+    """Record one flight, run VIO and the baseline on it; metrics and what the figure needs."""
+    from scipy.spatial.transform import Rotation
+
     from companion.vio.calibration import CameraCalibration
+    from companion.vio.metrics import aligned_positions, trajectory_errors
     from companion.vio.offline import run_vio
     from sitl.record import record_flight
 
-    w, h = (320, 240) if quick else (640, 480)
-    rec = record_flight(seed=seed, width=w, height=h, workers=2)
+    rec = record_flight(seed=seed, width=w, height=h, workers=2, world=scn.world,
+                        speed_m_s=scn.speed_m_s, max_s=FLIGHT_S)
     calib = CameraCalibration.model_validate(rec.calibration)
-    arrays = rec.arrays()
+    a = rec.arrays()
+    cpu0 = _cpu_s()
+    r = run_vio(a, calib)
+    vio_cpu_ms = (_cpu_s() - cpu0) * 1e3 / max(len(a["frames"]), 1)
+    st = r.states
+    vt = np.array([s.t_s for s in st])
+    vp = np.array([s.pos for s in st])
+    vq = np.array([s.q for s in st])
+    vio = trajectory_errors(vt, vp, vq, a["gt_t"], a["gt_pos"], a["gt_q"])
+    vo, vo_ms, vo_cpu_ms = _run_baseline(a, calib)
+    cam_c, cam_q = _camera_poses(a, calib)
+    ot, op = np.array(vo.traj.t_s), np.array(vo.traj.pos)
+    oq = Rotation.from_matrix(np.array(vo.traj.rot)).as_quat(scalar_first=True)
+    base = trajectory_errors(ot, op, oq, a["gt_t"], cam_c, cam_q, metric_scale=False)
+    lost = sum(1 for p, c in itertools.pairwise(st)
+               if c.tracking == "lost" and p.tracking != "lost")
+    m = {"frames": len(a["frames"]), "duration_s": float(a["frames_t"][-1] - a["frames_t"][0]),
+         "path_gt_m": r.path_gt_m, "keyframes": r.keyframes, "vio_resets": r.resets,
+         "vio_tracking_losses": lost,
+         "vio_frame_ms_mean": r.frame_latency_ms_mean, "vio_frame_ms_p95": r.frame_latency_ms_p95,
+         "vio_cpu_ms_per_frame": vio_cpu_ms,
+         "vio_core_pct_at_10hz": vio_cpu_ms * CAMERA_HZ / 10.0,
+         "vo_frame_ms_mean": vo_ms, "vo_cpu_ms_per_frame": vo_cpu_ms,
+         "vo_tracking_losses": vo.losses,
+         **vio.as_dict("vio_"), **base.as_dict("vo_")}
+    fig = {"gt": a["gt_pos"], "vio_t": vt, "vio": vp,
+           "vio_err": np.linalg.norm(vp - np.stack(
+               [np.interp(vt, a["gt_t"], a["gt_pos"][:, k]) for k in range(3)], axis=1), axis=1),
+           "vo_sim3": aligned_positions(ot, op, oq, a["gt_t"], cam_c, cam_q, correct_scale=True)}
+    return m, fig
+
+
+def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
+    """Record the scenarios, run VIO and the baseline, print the table, write JSON and figures."""
+    w, h = (320, 240) if quick else (640, 480)
+    scenarios = QUICK if quick else SCENARIOS
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    r = run_vio(arrays, calib)
-    rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    duration = float(arrays["frames_t"][-1] - arrays["frames_t"][0])
-    m = {"image_width_px": w, "image_height_px": h, "frames": len(arrays["frames"]),
-         "duration_s": duration, "keyframes": r.keyframes, "resets": r.resets,
-         "ate_rmse_m": r.ate_rmse_m, "ate_max_m": r.ate_max_m, "final_error_m": r.final_error_m,
-         "path_gt_m": r.path_gt_m, "path_vio_m": r.path_vio_m,
-         "drift_pct_of_path": 100 * r.final_error_m / max(r.path_gt_m, 1e-9),
-         "frame_latency_ms_mean": r.frame_latency_ms_mean,
-         "frame_latency_ms_p95": r.frame_latency_ms_p95,
-         "max_rate_hz_this_machine": 1000.0 / r.frame_latency_ms_mean,
-         "peak_rss_growth_mb": (rss1 - rss0) / 1024.0, "stage_offline_recording": 1}
+    metrics: dict[str, float] = {"image_width_px": w, "image_height_px": h,
+                                 "camera_hz": CAMERA_HZ, "flight_s_max": FLIGHT_S,
+                                 "stage_offline_recording": 1}
+    rows = []
+    for scn in scenarios:
+        m, fig = _score(scn, w, h, seed)
+        metrics.update({f"{scn.name}_{k}": v for k, v in m.items()})
+        rows.append(_row(scn, m))
+        out = RESULTS_DIR / "bench" / f"vio_{scn.name}.png"
+        _figure(scn, m, fig, out)
+        print(f"figure: {out}")
+    metrics["peak_rss_growth_mb"] = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+                                     - rss0) / 1024.0
+    for key in ("vio_ate_se3_rmse_m", "vio_ate_sim3_rmse_m", "vo_ate_sim3_rmse_m",
+                "vio_frame_ms_mean", "vio_rpe_trans_rmse_m", "vo_rpe_trans_rmse_m"):
+        metrics[f"mean_{key}"] = float(np.mean([metrics[f"{s.name}_{key}"] for s in scenarios]))
     print_table(
-        f"veg bench vio: maze survey recorded in SITL, {w}x{h} @ 10 Hz + 100 Hz IMU",
-        ["metric", "Veg (this run)", "paper (ORB-SLAM3 on a Pi 4)"],
-        [["position error RMSE / max", f"{r.ate_rmse_m:.3f} / {r.ate_max_m:.3f} m",
-          PAPER["accuracy"]],
-         ["final error (drift)", f"{r.final_error_m:.3f} m "
-                                 f"({m['drift_pct_of_path']:.1f} % of {r.path_gt_m:.1f} m)", "-"],
-         ["per-frame latency mean / p95", f"{r.frame_latency_ms_mean:.1f} / "
-                                          f"{r.frame_latency_ms_p95:.1f} ms (this machine)",
-          "-"],
-         ["rate it could keep up", f"{m['max_rate_hz_this_machine']:.0f} Hz (this machine)",
-          PAPER["rate"]],
-         ["memory growth", f"{m['peak_rss_growth_mb']:.0f} MB", PAPER["memory"]],
-         ["keyframes / resets", f"{r.keyframes} / {r.resets}", PAPER["relocalizations"]]])
-    path = write_result("vio", m, seed)
-    _figure(arrays, r, RESULTS_DIR / "bench" / "vio.png")
-    print(f"figure: {RESULTS_DIR / 'bench' / 'vio.png'}")
+        f"veg bench vio: survey flights recorded in SITL, {w}x{h} @ {CAMERA_HZ:.0f} Hz + "
+        f"100 Hz IMU (first {FLIGHT_S:.0f} s); VIO vs vision-only VO on the same front end",
+        ["scenario", "path", "VIO ATE SE3 / max", "VIO Sim3 / scale err", "VIO RPE 1 m",
+         "VO Sim3", "VO RPE 1 m", "resets / VO losses", "ms/frame VIO (VO)",
+         "core @10 Hz"], rows)
+    print_table("paper (ORB-SLAM3 mono-inertial on a Pi 4; Tables 5 and 10)",
+                ["metric", "paper", "Veg (this machine)"],
+                [["rate", PAPER["rate"], f"{1000.0 / metrics['mean_vio_frame_ms_mean']:.0f} Hz "
+                                         "could be kept up (mean over scenarios)"],
+                 ["CPU", PAPER["cpu"], ", ".join(
+                     f"{s.name} {metrics[f'{s.name}_vio_core_pct_at_10hz']:.0f} %"
+                     for s in scenarios) + " of one core here"],
+                 ["memory", PAPER["memory"], f"{metrics['peak_rss_growth_mb']:.0f} MB growth"],
+                 ["relocalizations", PAPER["relocalizations"], "not built (resets counted)"],
+                 ["accuracy", PAPER["accuracy"], f"ATE SE3 mean "
+                                                 f"{metrics['mean_vio_ate_se3_rmse_m']:.3f} m"]])
+    path = write_result("vio", metrics, seed)
     print_provenance(seed, path)
-    return m
+    return metrics
 
 
-def _figure(a, r, out) -> None:
+def _row(scn: Scenario, m: dict[str, float]) -> list[str]:
+    return [f"{scn.name} ({scn.speed_m_s:g} m/s)", f"{m['path_gt_m']:.1f} m",
+            f"{m['vio_ate_se3_rmse_m']:.3f} / {m['vio_ate_se3_max_m']:.3f} m",
+            f"{m['vio_ate_sim3_rmse_m']:.3f} m / {m['vio_scale_error_pct']:.1f} %",
+            f"{m['vio_rpe_trans_rmse_m']:.3f} m",
+            f"{m['vo_ate_sim3_rmse_m']:.3f} m",
+            f"{m['vo_rpe_trans_rmse_m']:.3f} m",
+            f"{m['vio_resets']:.0f} / {m['vo_tracking_losses']:.0f}",
+            f"{m['vio_frame_ms_mean']:.0f} ({m['vo_frame_ms_mean']:.0f})",
+            f"{m['vio_core_pct_at_10hz']:.0f} %"]
+
+
+def _figure(scn: Scenario, m: dict[str, float], f: dict, out) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    t = np.array([s.t_s for s in r.states])
-    p = np.array([s.pos for s in r.states])
-    gt = np.stack([np.interp(t, a["gt_t"], a["gt_pos"][:, k]) for k in range(3)], axis=1)
-    gt -= gt[0]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
-    ax1.plot(gt[:, 1], gt[:, 0], "k-", lw=1.5, label="ground truth")
-    ax1.plot(p[:, 1], p[:, 0], "r-", lw=0.8, label="VIO")
-    ax1.set_xlabel("east [m] (from the start)")
+    ax1.plot(f["gt"][:, 1], f["gt"][:, 0], "k-", lw=1.5, label="ground truth")
+    ax1.plot(f["vio"][:, 1], f["vio"][:, 0], "r-", lw=0.8, label="VIO (as sent, unaligned)")
+    ax1.plot(f["vo_sim3"][:, 1], f["vo_sim3"][:, 0], "b--", lw=0.8,
+             label="vision-only VO (Sim3-aligned)")
+    ax1.set_xlabel("east [m]")
     ax1.set_ylabel("north [m]")
     ax1.axis("equal")
-    ax1.legend()
-    ax1.set_title("top view")
-    ax2.plot(t, np.linalg.norm(p - gt, axis=1), "r-")
+    ax1.legend(fontsize=8)
+    ax1.set_title(f"{scn.name}: top view")
+    ax2.plot(f["vio_t"], f["vio_err"], "r-")
     ax2.set_xlabel("time [s]")
-    ax2.set_ylabel("position error [m]")
+    ax2.set_ylabel("VIO position error, unaligned [m]")
     ax2.grid(True)
-    ax2.set_title(f"RMSE {r.ate_rmse_m:.3f} m, final {r.final_error_m:.3f} m")
+    ax2.set_title(f"ATE SE3 {m['vio_ate_se3_rmse_m']:.3f} m, unaligned "
+                  f"{m['vio_unaligned_rmse_m']:.3f} m")
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)

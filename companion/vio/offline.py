@@ -25,7 +25,7 @@ class VioRun:
     """States out, and how they compare with the ground truth."""
 
     states: list[VioState]
-    ate_rmse_m: float  # position error over every state (no alignment: same start frame)
+    ate_rmse_m: float  # position error over every state (no alignment: same start pose)
     ate_max_m: float
     final_error_m: float
     path_gt_m: float  # over the keyframes
@@ -37,9 +37,17 @@ class VioRun:
 
 
 def run_vio(rec: dict, calib: CameraCalibration, config: VioConfig | None = None) -> VioRun:
-    """Feed IMU and frames in time order; compare positions with the ground truth."""
+    """Feed IMU and frames in time order; compare positions with the ground truth.
+
+    VIO is given the start pose (position and heading), as on the vehicle, which knows its
+    home point: its world is then the ground truth's.
+    """
+    from sitl.rigid_body import quat_to_euler
+
     tracker = FeatureTracker(calib, tracker_config_for(calib.width))
-    vio = VioBackend(calib, config)
+    yaw0 = float(quat_to_euler(rec["gt_q"][0])[2])
+    vio = VioBackend(calib, config, origin_ned=tuple(map(float, rec["gt_pos"][0])),
+                     origin_yaw_rad=yaw0)
     imu_t, gyro, acc = rec["imu_t"], rec["imu_gyro"], rec["imu_accel"]
     j, lat = 0, []
     for i, (t, img) in enumerate(zip(rec["frames_t"], rec["frames"], strict=True)):
@@ -53,8 +61,6 @@ def run_vio(rec: dict, calib: CameraCalibration, config: VioConfig | None = None
     t = np.array([s.t_s for s in st])
     p = np.array([s.pos for s in st])
     gt = np.stack([np.interp(t, rec["gt_t"], rec["gt_pos"][:, k]) for k in range(3)], axis=1)
-    gt -= np.stack([np.interp(t[:1], rec["gt_t"], rec["gt_pos"][:, k]) for k in range(3)],
-                   axis=1)
     err = np.linalg.norm(p - gt, axis=1)
 
     def length(x):
