@@ -20,8 +20,12 @@ frame on this machine, and what that is as a share of one core at 10 Hz. VIO is 
 body poses, the baseline on camera poses (its own frame). Relocalisation (issue 6 item 4) is
 not built: there is no relocalisation count to report. The paper's Pi 4 figures (ORB-SLAM3
 at 10 Hz, 25-30 % CPU, 220 MB; Tables 5 and 10) are printed beside, not compared as if the
-machines were the same. Writes results/bench/vio.json and one figure per scenario,
-results/bench/vio_<scenario>.png.
+machines were the same.
+
+Then the closed loop (issue 6 item 7, companion.vio.closed_loop): VIO instead of mocap, in
+the hall, the FC hovers 60 s (20 s with ``--quick``) and flies a 2 m square, scored on the
+ground truth. Writes results/bench/vio.json and figures results/bench/vio_<scenario>.png
+and vio_closed_loop.png.
 """
 
 from __future__ import annotations
@@ -151,6 +155,8 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
         print(f"figure: {out}")
     metrics["peak_rss_growth_mb"] = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
                                      - rss0) / 1024.0
+    loop = _closed_loop(w, h, seed, hover_s=20.0 if quick else 60.0)
+    metrics.update(loop.as_dict("loop_"))
     for key in ("vio_ate_se3_rmse_m", "vio_ate_sim3_rmse_m", "vo_ate_sim3_rmse_m",
                 "vio_frame_ms_mean", "vio_rpe_trans_rmse_m", "vo_rpe_trans_rmse_m"):
         metrics[f"mean_{key}"] = float(np.mean([metrics[f"{s.name}_{key}"] for s in scenarios]))
@@ -171,9 +177,62 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
                  ["relocalizations", PAPER["relocalizations"], "not built (resets counted)"],
                  ["accuracy", PAPER["accuracy"], f"ATE SE3 mean "
                                                  f"{metrics['mean_vio_ate_se3_rmse_m']:.3f} m"]])
+    print_table(
+        f"closed loop: VIO (no mocap) -> FC, {loop.world}, {w}x{h}: hover {loop.hover_s:.0f} s, "
+        f"a {loop.square_side_m:g} m square at {LOOP_SPEED_M_S} m/s, land (truth scores it)",
+        ["metric", "Veg (this run)", "target (issue 6)"],
+        [["take-off excursion (IMU-led climb)", f"{loop.takeoff_excursion_m:.2f} m", "-"],
+         ["hover drift max / start-to-end", f"{loop.hover_drift_max_m:.3f} / "
+                                             f"{loop.hover_drift_end_m:.3f} m", "<= 0.10 m"],
+         ["square: deviation mean / max", f"{loop.square_dev_mean_m:.3f} / "
+                                           f"{loop.square_dev_max_m:.3f} m", "flies it"],
+         ["square: worst corner after hold", f"{loop.square_corner_err_max_m:.3f} m", "-"],
+         ["VIO error vs truth mean / max", f"{loop.vio_err_mean_m:.3f} / "
+                                            f"{loop.vio_err_max_m:.3f} m", "-"],
+         ["landed / offset from home / hard touchdowns",
+          f"{'yes' if loop.landed else 'NO'} / {loop.landing_offset_m:.2f} m / "
+          f"{loop.hard_contacts}", "-"],
+         ["VIO resets / estimates sent", f"{loop.vio_resets} / {loop.vio_sent}", "-"]])
+    out = RESULTS_DIR / "bench" / "vio_closed_loop.png"
+    _loop_figure(loop, out)
+    print(f"figure: {out}")
     path = write_result("vio", metrics, seed)
     print_provenance(seed, path)
     return metrics
+
+
+LOOP_WORLD = "hall"
+LOOP_SPEED_M_S = 0.5
+
+
+def _closed_loop(w: int, h: int, seed: int, hover_s: float):
+    from companion.vio.closed_loop import fly_hover_and_square
+
+    return fly_hover_and_square(world=LOOP_WORLD, seed=seed, width=w, height=h,
+                                hover_s=hover_s, speed_m_s=LOOP_SPEED_M_S, workers=2)
+
+
+def _loop_figure(loop, out) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tr, sq, v = loop.tracks["truth"], loop.tracks["square"], loop.tracks["vio"]
+    fig, ax = plt.subplots(figsize=(6, 6))
+    ax.plot(sq[:, 1], sq[:, 0], "k--", lw=1, label="commanded square")
+    ax.plot(v[:, 1], v[:, 0], "r-", lw=0.6, alpha=0.7, label="VIO (what the FC flies on)")
+    ax.plot(tr[:, 1], tr[:, 0], "b-", lw=1, label="truth (hover + square)")
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    ax.axis("equal")
+    ax.legend(fontsize=8)
+    ax.set_title(f"VIO in the loop ({loop.world}): hover drift {loop.hover_drift_max_m:.3f} m, "
+                 f"square dev {loop.square_dev_mean_m:.3f} m", fontsize=9)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
 
 
 def _row(scn: Scenario, m: dict[str, float]) -> list[str]:

@@ -108,7 +108,7 @@ def _bench(tmp_path, name: str, *args: str):
 
     env = {**os.environ, "VEG_RESULTS_DIR": str(tmp_path)}
     # a hang guard, not a timing check: `bench faults --quick` takes 2-3 min on a 2-core VM
-    r = veg("bench", name, *args, env=env, timeout=600)
+    r = veg("bench", name, *args, env=env, timeout=840)
     assert r.returncode == 0, r.stderr
     return r, json.loads((tmp_path / "bench" / f"{name}.json").read_text())["metrics"]
 
@@ -143,6 +143,25 @@ def test_bench_maze_flies_seeded_mazes_through_the_planner(tmp_path):
     assert "paper Table 12" in r.stdout and "STAGE" in r.stdout
     bad = veg("bench", "planner", "--trials", "3", env=env)
     assert bad.returncode == 2 and "--trials applies to `veg bench maze|faults`" in bad.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.sitl
+@pytest.mark.timeout(900)  # a recorded flight, VIO on it, and a closed-loop flight: ~5 min
+def test_bench_vio_quick_scores_vio_against_vision_only_and_closes_the_loop(tmp_path):
+    r, m = _bench(tmp_path, "vio", "--quick")
+    # generous bounds: the bench's figures are in the README and the issue notes
+    assert m["maze_path_gt_m"] > 12.0 and m["maze_vio_resets"] == 0
+    assert m["maze_vio_ate_se3_rmse_m"] < 0.5 and m["maze_vio_scale_error_pct"] < 20.0
+    assert m["maze_vio_ate_sim3_rmse_m"] <= m["maze_vio_ate_se3_rmse_m"] + 1e-9  # Sim3 fits more
+    assert m["maze_vio_ate_sim3_rmse_m"] < m["maze_vo_ate_sim3_rmse_m"]  # what the IMU buys
+    assert m["maze_vo_scale_error_pct"] is None  # no metric scale to be wrong about: null
+    # closed loop on VIO alone: it hovered, flew the square and landed
+    assert m["loop_landed"] == 1 and m["loop_vio_resets"] == 0
+    assert m["loop_hover_drift_max_m"] < 0.3 and m["loop_square_dev_mean_m"] < 0.3
+    for png in ("vio_maze.png", "vio_closed_loop.png"):
+        assert (tmp_path / "bench" / png).stat().st_size > 10_000
+    assert "vision-only" in r.stdout and "closed loop" in r.stdout
 
 
 @pytest.mark.slow
