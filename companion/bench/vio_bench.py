@@ -150,13 +150,21 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
         m, fig = _score(scn, w, h, seed)
         metrics.update({f"{scn.name}_{k}": v for k, v in m.items()})
         rows.append(_row(scn, m))
+        print(" | ".join(rows[-1]), flush=True)  # as it goes: the whole run takes a while
         out = RESULTS_DIR / "bench" / f"vio_{scn.name}.png"
         _figure(scn, m, fig, out)
         print(f"figure: {out}")
     metrics["peak_rss_growth_mb"] = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
                                      - rss0) / 1024.0
-    loop = _closed_loop(w, h, seed, hover_s=20.0 if quick else 60.0)
-    metrics.update(loop.as_dict("loop_"))
+    try:
+        loop = _closed_loop(w, h, seed, hover_s=20.0 if quick else 60.0)
+    except RuntimeError as err:  # a flight that could not go on is a result too
+        loop = None
+        metrics["loop_completed"] = 0
+        print(f"closed loop: FAILED: {err}")
+    else:
+        metrics["loop_completed"] = 1
+        metrics.update(loop.as_dict("loop_"))
     for key in ("vio_ate_se3_rmse_m", "vio_ate_sim3_rmse_m", "vo_ate_sim3_rmse_m",
                 "vio_frame_ms_mean", "vio_rpe_trans_rmse_m", "vo_rpe_trans_rmse_m"):
         metrics[f"mean_{key}"] = float(np.mean([metrics[f"{s.name}_{key}"] for s in scenarios]))
@@ -177,6 +185,14 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
                  ["relocalizations", PAPER["relocalizations"], "not built (resets counted)"],
                  ["accuracy", PAPER["accuracy"], f"ATE SE3 mean "
                                                  f"{metrics['mean_vio_ate_se3_rmse_m']:.3f} m"]])
+    if loop is not None:
+        _loop_table(loop, w, h)
+    path = write_result("vio", metrics, seed)
+    print_provenance(seed, path)
+    return metrics
+
+
+def _loop_table(loop, w: int, h: int) -> None:
     print_table(
         f"closed loop: VIO (no mocap) -> FC, {loop.world}, {w}x{h}: hover {loop.hover_s:.0f} s, "
         f"a {loop.square_side_m:g} m square at {LOOP_SPEED_M_S} m/s, land (truth scores it)",
@@ -196,9 +212,6 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
     out = RESULTS_DIR / "bench" / "vio_closed_loop.png"
     _loop_figure(loop, out)
     print(f"figure: {out}")
-    path = write_result("vio", metrics, seed)
-    print_provenance(seed, path)
-    return metrics
 
 
 LOOP_WORLD = "hall"

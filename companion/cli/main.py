@@ -272,14 +272,20 @@ def _cmd_companion(args: argparse.Namespace) -> int:
     fdi = FdiComponent(RotorModel.from_airframe(load_airframe(args.airframe)),
                        on_fault=lambda rep: executor.abort(rep.describe()),
                        zones_provider=landing_zones)
-    comps = [Heartbeat(1, 191), Heartbeat(1, 197), Heartbeat(1, 100), TimeSync(1, 191),
+    timesync = TimeSync(1, 191)
+    comps = [Heartbeat(1, 191), Heartbeat(1, 197), Heartbeat(1, 100), timesync,
              server, OriginHome(Origin(), on_origin=new_origin), executor,
              MissionStartProxy(executor), params, fdi]
-    camera = worker = None
+    clock = WallClock()
+    camera = worker = vio = None
+    if args.vio and not args.camera:
+        raise VegError("--vio needs --camera (the camera VIO reads)")
     if args.camera:
         camera, worker, vision = _onboard_vision(args)
         comps.append(vision)
-    clock = WallClock()
+    if args.vio:
+        vio = _onboard_vio(args, camera, clock, timesync)
+        comps.append(vio)
     node = CompanionNode(clock, comps, links, Path(args.tlog_dir) if args.tlog_dir else None,
                          proxied={(1, 1): set(protocol.MESSAGE_TYPES)},
                          intercept=is_mission_start)
@@ -311,9 +317,38 @@ def _cmd_companion(args: argparse.Namespace) -> int:
                                "reported": vision.reported, "camera": camera.error or "ok"}
             camera.close()
             worker.close()
+        if vio is not None:
+            final["vio"] = vio.health()
+            vio.close()
         print(json.dumps(final, default=str), flush=True)
         node.close()
     return 0
+
+
+def _onboard_vio(args: argparse.Namespace, camera, clock, timesync):
+    """The VIO component on ``camera`` (a CameraThread), its estimator in a worker process;
+    frames are put on the companion clock (V4L2: the driver's monotonic stamp; a video file:
+    when it is played) and on the FC's by TIMESYNC."""
+    from companion.vio.calibration import load_calibration, sitl_calibration
+    from companion.vio.component import VioComponent, WorkerVio
+    from companion.vio.sources import Frame, V4L2Source
+
+    calib = load_calibration(args.camera_calib) if args.camera_calib else sitl_calibration()
+    newest = camera.reader()
+    live = isinstance(camera.source, V4L2Source)
+
+    def grab() -> Frame | None:
+        f = newest()
+        if f is None:
+            return None
+        t = clock.from_monotonic(f.t_s) if live else clock.now_s()
+        return Frame(f.seq, t, f.image)
+
+    comp = VioComponent(grab, WorkerVio(calib), timesync.fc_time_us,
+                        time_offset_s=calib.time_offset_s)
+    print(f"veg companion: VIO on {args.camera} -> VISION_POSITION_ESTIMATE to the FC",
+          flush=True)
+    return comp
 
 
 def _onboard_vision(args: argparse.Namespace):
@@ -571,6 +606,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", default="",
                    help="onboard vision from this camera: a V4L2 device (/dev/video0 or 0) or "
                         "a video file (with --timestamps); none: no vision")
+    p.add_argument("--vio", action="store_true",
+                   help="run VIO on --camera and send its VISION_POSITION_ESTIMATE to the FC "
+                        "(the FC's position source without mocap)")
     p.add_argument("--timestamps", default=None,
                    help="a video file's frame times (one per line, seconds)")
     p.add_argument("--camera-calib", default="",

@@ -50,6 +50,10 @@ class WallClock:
         """Seconds since this clock was created."""
         return time.monotonic() - self._t0
 
+    def from_monotonic(self, t_monotonic_s: float) -> float:
+        """A ``time.monotonic()`` stamp (a V4L2 frame's) on this clock."""
+        return t_monotonic_s - self._t0
+
     def sleep_until(self, t_s: float) -> None:
         """Sleep until ``now_s() >= t_s`` (adapters may wait; components never do)."""
         dt = t_s - self.now_s()

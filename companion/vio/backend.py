@@ -12,11 +12,13 @@ heading. Factors:
   estimated camera poses, accepted when in front of every camera and within 2 px), then a
   ``GenericProjectionFactorCal3_S2`` per observation through the camera-IMU extrinsics,
   with a Huber loss against the outliers the front end missed.
-* Initialisation: the vehicle starts at rest (on the ground): the mean accelerometer gives
-  roll and pitch (gravity direction), the mean gyro the gyro bias; position 0, velocity 0,
-  yaw 0 as priors. Metric scale comes from the IMU: the landmarks are triangulated from
-  poses the IMU factors hold in metres. (An in-flight initialisation from a moving start,
-  VINS-Mono's visual-inertial alignment, is not built.)
+* Initialisation: the vehicle starts at rest (on the ground), and VIO waits for a still
+  window (``rest_window`` IMU samples with small spread: a vehicle settling on its legs
+  after boot rotates slowly, and averaging that in is a gyro-bias error): its mean
+  accelerometer gives roll and pitch (gravity direction), its mean gyro the gyro bias;
+  position 0, velocity 0, yaw 0 as priors. Metric scale comes from the IMU: the landmarks
+  are triangulated from poses the IMU factors hold in metres. (An in-flight initialisation
+  from a moving start, VINS-Mono's visual-inertial alignment, is not built.)
 
 The smoother is ``BatchFixedLagSmoother`` (Levenberg-Marquardt over the window, what is
 older than ``lag_s`` marginalised); ``IncrementalFixedLagSmoother`` (iSAM2) is the faster
@@ -64,6 +66,11 @@ class VioConfig:
     zupt_gyro_rad_s: float = 0.05  # ... rates this small since the last keyframe: at rest
     landmark_prior_m: float = 5.0  # weak prior at the triangulated point: keeps a landmark
     # whose poses left the window well-posed (no indeterminate system), barely biases it
+    # static initialisation: the last rest_window IMU samples must be still
+    rest_window: int = 50  # 0.5 s at 100 Hz
+    rest_gyro_std_rad_s: float = 0.005  # the vehicle settling on its legs at boot rotates
+    rest_accel_std_m_s2: float = 0.05  # at ~0.03 rad/s: averaged in, that is a gyro-bias
+    # error that tilts the estimate ~1.7 deg/s and flies it away on the ground
 
 
 @dataclass
@@ -129,8 +136,8 @@ class VioBackend:
 
     # ---- setup ----
     def _start(self, t_s: float) -> None:
-        acc = np.mean(self._rest_acc, axis=0)
-        gyro = np.mean(self._rest_gyro, axis=0)
+        acc = np.mean(self._rest_acc[-self.cfg.rest_window:], axis=0)
+        gyro = np.mean(self._rest_gyro[-self.cfg.rest_window:], axis=0)
         # at rest the specific force is -g in body axes: roll/pitch from its direction
         roll = math.atan2(-acc[1], -acc[2])
         pitch = math.atan2(acc[0], math.hypot(acc[1], acc[2]))
@@ -188,6 +195,7 @@ class VioBackend:
         if not self._started:
             self._rest_acc.append(accel)
             self._rest_gyro.append(gyro)
+            del self._rest_acc[:-self.cfg.rest_window], self._rest_gyro[:-self.cfg.rest_window]
         else:
             self._integrate_to(t_s)
         self._last_sample = (gyro, accel)
@@ -202,10 +210,22 @@ class VioBackend:
             self._pim.integrateMeasurement(accel, gyro, dt)
             self._t_last_imu = t_s
 
+    def _still(self) -> bool:
+        """The last ``rest_window`` IMU samples are at rest (static initialisation, as
+        OpenVINS's: gravity and the gyro bias are only observable from a still window)."""
+        c = self.cfg
+        if len(self._rest_acc) < c.rest_window:
+            return False
+        acc = np.asarray(self._rest_acc[-c.rest_window:])
+        gyro = np.asarray(self._rest_gyro[-c.rest_window:])
+        return bool(np.max(np.std(gyro, axis=0)) < c.rest_gyro_std_rad_s
+                    and np.max(np.std(acc, axis=0)) < c.rest_accel_std_m_s2)
+
     def add_frame(self, tf: TrackedFrame) -> VioState | None:
-        """A tracked frame; returns the estimate at its time (None before the start)."""
+        """A tracked frame; returns the estimate at its time (None before the start: until
+        the IMU has been still for ``rest_window`` samples)."""
         if not self._started:
-            if len(self._rest_acc) >= 50:  # 0.5 s at rest
+            if self._still():
                 self._start(tf.t_s)
                 return self._emit(tf, True)
             return None

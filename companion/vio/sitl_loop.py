@@ -1,4 +1,6 @@
-"""EXPERIMENTAL (issue 6, not used by the demo or any benchmark yet): VIO in the SITL loop.
+"""VIO in the SITL loop: the companion's VIO component (companion.vio.component) on the
+simulator's camera, in lockstep. Used by companion.vio.closed_loop (``veg bench vio``);
+not yet by the demo or the maze bench (below).
 
 Status, maze survey (seed 0, 320 x 240): with zero-velocity updates on the ground, each
 landmark (seen in >= 5 keyframes) put into the map once, and a map that needs two hits
@@ -13,41 +15,37 @@ Camera frames rendered at the true pose, the FC's HIGHRES_IMU in,
 VISION_POSITION_ESTIMATE out to the FC, VIO landmarks out to the map. No ground truth
 reaches the FC or the planner; the simulator's truth is only used to render the camera.
 
-A ``Lockstep.ticks_hook``: at each camera period it renders a frame (blocking on the render
-worker: the simulation waits, it is lockstep), feeds the IMU samples that arrived since,
-runs the front and back end, and queues the estimate for the FC ``latency_s`` later (a
-fixed figure, so that runs are repeatable; the FC compensates measurement latency with its
-position history; the time VIO really took here is recorded in ``latencies_s``). The
-estimate is stamped with the frame's time on the FC clock (in SITL the two
-clocks are one; on the vehicle TIMESYNC converts), carries a covariance and the VIO's
-reset_counter. The vehicle starts from a known pose (the home point), which VIO takes as
-its origin, so that mission coordinates mean the same to VIO, the executor and the map.
+A ``Lockstep.ticks_hook``: each tick it hands the FC's new HIGHRES_IMU messages to the
+component; at each camera period it renders a frame (blocking on the render worker: the
+simulation waits, it is lockstep) for the component's ``grab``. The component runs the
+front and back end inline (companion.vio.component.InlineVio) and its estimates are queued
+for the FC ``latency_s`` later (a fixed figure, so that runs are repeatable; the FC
+compensates measurement latency with its position history; the time VIO really took here is
+recorded in ``latencies_s``). Estimates carry the frame's time on the FC clock (in SITL the
+two clocks are one; on the vehicle TIMESYNC converts), the covariance of the tracking state
+and the reset_counter; none is sent while VIO is lost. The vehicle starts from a known
+pose (the home point), which VIO takes as its origin, so that mission coordinates mean the
+same to VIO, the executor and the map.
 """
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from companion.mapping.navigator import VEHICLE_RADIUS_M
-from companion.vio.backend import VioBackend, VioConfig
+from companion.vio.backend import VioConfig
 from companion.vio.calibration import CameraCalibration
-from companion.vio.frontend import FeatureTracker
-from companion.vio.offline import tracker_config_for
-from companion.vio.sources import Frame, to_grey
-from sitl.rigid_body import quat_to_euler, quat_to_rot
-
-MAP_MIN_OBS = 5  # landmarks seen in this many keyframes go to the map: the rest are too
-# poorly triangulated and would put walls in the corridors
+from companion.vio.component import InlineVio, VioComponent, VioOutput, VioOutputSettings
+from companion.vio.sources import Frame
+from sitl.rigid_body import quat_to_euler
 
 
 class SitlVio:
-    """Runs VIO on the simulator's camera and IMU and feeds the FC (see the module notes)."""
+    """Runs the VIO component on the simulator's camera and IMU (see the module notes)."""
 
     def __init__(self, sim, world: str, seed: int, width: int = 320, height: int = 240,
                  config: VioConfig | None = None, navigator=None, workers: int = 1,
-                 latency_s: float = 0.05) -> None:
+                 latency_s: float = 0.05, settings: VioOutputSettings | None = None) -> None:
         from sitl.camera import CameraModel, CameraPool
 
         self.sim = sim
@@ -55,8 +53,11 @@ class SitlVio:
         self.calib = CameraCalibration.model_validate(self.model.calibration())
         s = sim.vehicle.state
         yaw0 = float(quat_to_euler(s.q)[2])
-        self.vio = VioBackend(self.calib, config, origin_ned=tuple(s.pos_m), origin_yaw_rad=yaw0)
-        self.tracker = FeatureTracker(self.calib, tracker_config_for(width))
+        self.processor = InlineVio(self.calib, config, origin_ned=tuple(s.pos_m),
+                                   origin_yaw_rad=yaw0, map_points=navigator is not None)
+        self.component = VioComponent(self._grab, self.processor,
+                                      fc_time_us=lambda t_s: round(t_s * 1e6),
+                                      settings=settings, on_output=self._on_output)
         self.pool = CameraPool(world, seed, self.model, workers=workers)
         self.navigator = navigator
         self.period_s = 1.0 / self.model.fps
@@ -64,51 +65,50 @@ class SitlVio:
         self._next_s = 0.0
         self._seen = 0
         self._seq = 0
+        self._frame: Frame | None = None
         self.latencies_s: list[float] = []
-        self.sent = 0
         self.errors_m: list[float] = []  # VIO vs truth at each output (for the record)
-        self._mapped: set[int] = set()  # landmarks already in the map (each goes in once)
+        self.statustexts: list[str] = []
+
+    @property
+    def vio(self):
+        """The back end (states, landmarks, reset_counter)."""
+        return self.processor.backend
+
+    @property
+    def sent(self) -> int:
+        """Estimates sent to the FC."""
+        return self.component.sent
+
+    def _grab(self) -> Frame | None:
+        frame, self._frame = self._frame, None
+        return frame
+
+    def _on_output(self, o: VioOutput) -> None:
+        self.latencies_s.append(o.latency_s)
+        if o.state.tracking != "lost":
+            self.errors_m.append(float(np.linalg.norm(o.state.pos - self.sim.vehicle.state.pos_m)))
+        if self.navigator is not None and o.camera_ned is not None:
+            self.navigator.grid.mark_free(o.state.pos[0], o.state.pos[1], VEHICLE_RADIUS_M)
+            if len(o.map_points):
+                self.navigator.update_map(o.map_points, tuple(o.camera_ned))
 
     def __call__(self, sim) -> None:
-        for m in sim.messages[self._seen:]:
-            if m.get_type() == "HIGHRES_IMU":
-                self.vio.add_imu(m.time_usec * 1e-6, (m.xgyro, m.ygyro, m.zgyro),
-                                 (m.xacc, m.yacc, m.zacc))
+        inbox = sim.messages[self._seen:]
         self._seen = len(sim.messages)
-        if sim.t_s + 1e-9 < self._next_s:
-            return
-        self._next_s += self.period_s
-        s = sim.vehicle.state
-        t = sim.t_s
-        self.pool.request(t, s.pos_m.copy(), np.asarray(s.q, float))
-        got = self.pool.frame(30.0)
-        if got is None:
-            return
-        t0 = time.perf_counter()
-        tf = self.tracker.process(Frame(self._seq, got[0], to_grey(got[1])))
-        self._seq += 1
-        state = self.vio.add_frame(tf)
-        self.latencies_s.append(time.perf_counter() - t0)
-        if state is None or state.tracking == "lost":
-            return  # nothing rather than a wrong estimate: the FC's vision-lost failsafe acts
-        self.errors_m.append(float(np.linalg.norm(state.pos - s.pos_m)))
-        roll, pitch, yaw = (float(v) for v in quat_to_euler(state.q))
-        cov = [float("nan")] * 21
-        cov[0] = cov[6] = cov[11] = 0.01  # x, y, z variance [m^2]
-        mav = sim.mav
-        msg = mav.MAVLink_vision_position_estimate_message(
-            int(got[0] * 1e6), *map(float, state.pos), roll, pitch, yaw, cov,
-            state.reset_counter % 256)
-        sim.send_at(msg, sim.t_us + int(self.latency_s * 1e6))
-        self.sent += 1
-        if self.navigator is not None and tf.keyframe:
-            self.navigator.grid.mark_free(state.pos[0], state.pos[1], VEHICLE_RADIUS_M)
-            new_ids = set(tf.ids.tolist()) - self._mapped
-            pts, ids = self.vio.landmarks_with_ids(new_ids, min_obs=MAP_MIN_OBS)
-            self._mapped |= set(ids)
-            if len(pts):
-                cam = state.pos + quat_to_rot(state.q) @ self.calib.t_body_cam
-                self.navigator.update_map(pts, tuple(cam))
+        if sim.t_s + 1e-9 >= self._next_s:
+            self._next_s += self.period_s
+            s = sim.vehicle.state
+            self.pool.request(sim.t_s, s.pos_m.copy(), np.asarray(s.q, float))
+            got = self.pool.frame(30.0)
+            if got is not None:
+                self._frame = Frame(self._seq, got[0], got[1])
+                self._seq += 1
+        for msg in self.component.step(sim.t_s, inbox):
+            if msg.get_type() == "VISION_POSITION_ESTIMATE":
+                sim.send_at(msg, sim.t_us + int(self.latency_s * 1e6))
+            elif msg.get_type() == "STATUSTEXT":
+                self.statustexts.append(msg.text)
 
     def close(self) -> None:
         """Stop the render worker."""

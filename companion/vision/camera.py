@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from companion.errors import VegError
@@ -46,6 +47,7 @@ class CameraThread:
         self.error = ""
         self._lock = threading.Lock()
         self._frame: Frame | None = None
+        self._last: Frame | None = None  # the newest frame, for readers()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="camera", daemon=True)
         self._thread.start()
@@ -72,7 +74,7 @@ class CameraThread:
                 with self._lock:
                     if self._frame is not None:
                         self.replaced += 1
-                    self._frame = f
+                    self._frame = self._last = f
                     self.frames += 1
         except Exception as err:  # a failing driver must not kill the node
             self.error = f"camera failed: {err}"
@@ -82,6 +84,22 @@ class CameraThread:
         with self._lock:
             f, self._frame = self._frame, None
         return f
+
+    def reader(self) -> Callable[[], Frame | None]:
+        """A second consumer of the same camera (VIO beside vision): the returned function
+        gives the newest frame it has not given yet, or None, independently of
+        :meth:`latest` and of other readers."""
+        seen = [0]
+
+        def newest() -> Frame | None:
+            with self._lock:
+                f, n = self._last, self.frames
+            if f is None or n == seen[0]:
+                return None
+            seen[0] = n
+            return f
+
+        return newest
 
     def close(self) -> None:
         """Stop reading and release the source."""

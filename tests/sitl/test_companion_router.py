@@ -318,3 +318,67 @@ def test_companion_camera_reports_detections_to_the_gcs(tmp_path):
     final = json.loads(out.strip().splitlines()[-1])
     assert final["vision"]["submitted"] >= 3 and final["vision"]["done"] >= 3, final
     assert len(read_rows(tmp_path / "surv.sqlite")) >= 1
+
+
+def test_companion_vio_is_the_fcs_position_source_without_mocap(tmp_path):
+    """`veg companion --camera FILE --vio` beside a SITL FC without mocap: the VIO worker's
+    estimates, stamped through TIMESYNC, make the FC's vision position healthy (SYS_STATUS
+    to the GCS), and VIO says its tracking state from component 197."""
+    os.environ["MAVLINK20"] = "1"
+    import json
+
+    from companion.link.framing import FrameScanner
+    from companion.vio.calibration import sitl_calibration
+    from sitl.camera import CameraModel
+    from tests.unit.test_vision_component import _frames, _video
+
+    still = _frames(1)[0]  # the vehicle on the ground: the same view every frame
+    video, ts = _video(tmp_path, [still] * 150, dt_s=0.1)  # 15 s of film at 10 Hz
+    calib = tmp_path / "cam.yaml"
+    h, w = still.shape[:2]
+    sitl_calibration(CameraModel(width=w, height=h)).save(calib)
+    gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    gcs.bind(("127.0.0.1", 0))
+    gcs.settimeout(1.0)
+    fc_port, gcs_port = free_port(), gcs.getsockname()[1]
+    sim = _start_sim(tmp_path, fc_port, mocap=False)
+    comp = subprocess.Popen([*VEG, "companion", "--fc", f"tcp:127.0.0.1:{fc_port}",
+                             "--gcs", f"udpout:127.0.0.1:{gcs_port}", "--duration", "20",
+                             "--camera", str(video), "--timestamps", str(ts), "--vio",
+                             "--camera-calib", str(calib), "--survlog",
+                             str(tmp_path / "surv.sqlite")],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    from companion.link import dialect
+
+    vision_bit = dialect.load().MAV_SYS_STATUS_SENSOR_VISION_POSITION
+    healthy_before = healthy_after = None
+    texts = []
+    try:
+        scanner = FrameScanner()
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and not healthy_after:
+            try:
+                data, _ = gcs.recvfrom(65536)
+            except TimeoutError:
+                continue
+            for m in scanner.feed(data):
+                if m.get_type() == "SYS_STATUS" and (m.get_srcSystem(),
+                                                     m.get_srcComponent()) == (1, 1):
+                    ok = bool(m.onboard_control_sensors_health & vision_bit)
+                    if healthy_before is None:
+                        healthy_before = ok
+                    elif ok:
+                        healthy_after = True
+                elif m.get_type() == "STATUSTEXT" and m.get_srcComponent() == 197:
+                    texts.append(m.text)
+    finally:
+        gcs.close()
+        comp.terminate()
+        out, _ = comp.communicate(timeout=20)
+        sim.terminate()
+        sim.wait(timeout=20)
+    assert healthy_before is False, "the FC had a position before VIO sent one (mocap on?)"
+    assert healthy_after, f"the FC never took VIO's estimates: {texts} {out[-800:]}"
+    assert any(t.startswith("VIO: tracking") for t in texts), texts
+    final = json.loads(out.strip().splitlines()[-1])
+    assert final["vio"]["sent"] >= 3 and final["vio"]["withheld"] == 0, final["vio"]
