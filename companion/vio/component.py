@@ -27,8 +27,6 @@ it is busy, IMU samples batched with the next frame).
 
 from __future__ import annotations
 
-import contextlib
-import multiprocessing as mp
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -37,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from companion.link import dialect
+from companion.runtime.worker import NOTHING, OneJobWorker
 from companion.vio.sources import Frame, to_grey
 
 MAV_SEVERITY_WARNING = 4
@@ -154,59 +153,30 @@ def _worker_main(conn, calib_dict: dict, origin_ned, origin_yaw_rad: float) -> N
         conn.send(est.frame(frame) if frame is not None else None)
 
 
-class WorkerVio:
+class WorkerVio(OneJobWorker):
     """The estimator in a child process (see the module notes)."""
 
     def __init__(self, calib, origin_ned=(0.0, 0.0, 0.0), origin_yaw_rad: float = 0.0) -> None:
-        ctx = mp.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_worker_main,
-                                 args=(child, calib.model_dump(), tuple(origin_ned),
-                                       float(origin_yaw_rad)), daemon=True)
-        self._proc.start()
+        super().__init__(_worker_main, (calib.model_dump(), tuple(origin_ned),
+                                        float(origin_yaw_rad)))
         self._imu: list[tuple[float, np.ndarray, np.ndarray]] = []
-        self.busy = False
-        self.dropped = 0
-
-    @property
-    def alive(self) -> bool:
-        """Is the worker process running?"""
-        return self._proc.is_alive()
 
     def add_imu(self, t_s: float, gyro, accel) -> None:
         """Buffer an IMU sample for the next frame (they reach the worker in order)."""
         self._imu.append((float(t_s), np.asarray(gyro, float), np.asarray(accel, float)))
 
     def submit(self, frame: Frame) -> bool:
-        """Offer a frame; False (counted) while the previous one is being processed."""
-        if self.busy or not self.alive:
-            self.dropped += 1
+        """Offer a frame; False (counted) while the previous one is being processed (its IMU
+        samples wait for the next frame that goes)."""
+        if not self.offer((self._imu, frame)):
             return False
-        imu, self._imu = self._imu, []
-        self._conn.send((imu, frame))
-        self.busy = True
+        self._imu = []
         return True
 
     def poll(self) -> list[VioOutput]:
         """The output of the frame in flight, if it is done."""
-        if not self.busy or not self._conn.poll(0.0):
-            return []
-        try:
-            out = self._conn.recv()
-        except EOFError:
-            self.busy = False
-            return []
-        self.busy = False
-        return [out] if out is not None else []
-
-    def close(self, timeout_s: float = 5.0) -> None:
-        """Stop the worker."""
-        if self.alive:
-            with contextlib.suppress(BrokenPipeError, OSError):
-                self._conn.send(None)
-            self._proc.join(timeout_s)
-        if self._proc.is_alive():
-            self._proc.terminate()
+        out = self.take()
+        return [] if out is NOTHING or out is None else [out]
 
 
 class VioComponent:

@@ -12,12 +12,12 @@ on without vision.
 
 from __future__ import annotations
 
-import contextlib
-import multiprocessing as mp
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from companion.runtime.worker import NOTHING, OneJobWorker
 
 
 @dataclass(frozen=True)
@@ -61,57 +61,24 @@ def _run(conn, settings: WorkerSettings) -> None:
             log.close()
 
 
-class VisionWorker:
+class VisionWorker(OneJobWorker):
     """The pipeline in a child process (see the module docstring)."""
 
     def __init__(self, settings: WorkerSettings) -> None:
-        ctx = mp.get_context("spawn")
-        self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_run, args=(child, settings), daemon=True)
-        self._proc.start()
-        self.busy = False
-        self.dropped = 0
+        super().__init__(_run, (settings,))
         self.done = 0
         self.bad_frames = 0
-
-    @property
-    def alive(self) -> bool:
-        """Is the worker process running?"""
-        return self._proc.is_alive()
 
     def submit(self, frame: np.ndarray, frame_number: int, time_us: int, pose) -> bool:
         """Offer a frame; False (counted) when the previous one is still being processed.
         ``pose``: (r_ned_cam, cam_ned, vehicle_ned, vehicle_yaw_rad)."""
-        if self.busy or not self.alive:
-            self.dropped += 1
-            return False
-        self._conn.send((frame, frame_number, time_us, tuple(pose)))
-        self.busy = True
-        return True
+        return self.offer((frame, frame_number, time_us, tuple(pose)))
 
     def poll(self, timeout_s: float = 0.0) -> list[bytes]:
         """MAVLink frames (packed, from component 100) of the frame finished, if any."""
-        if not self.busy or not self._conn.poll(timeout_s):
+        result = self.take(timeout_s)
+        if result is NOTHING:
             return []
-        try:
-            frames, self.bad_frames = self._conn.recv()
-        except EOFError:
-            self.busy = False
-            return []
-        self.busy = False
+        frames, self.bad_frames = result
         self.done += 1
         return frames
-
-    def close(self, timeout_s: float = 5.0) -> None:
-        """Stop the worker (its log is closed by it)."""
-        if self.alive:
-            with contextlib.suppress(BrokenPipeError, OSError):
-                self._conn.send(None)
-            self._proc.join(timeout_s)
-        if self._proc.is_alive():
-            self._proc.terminate()
-
-    @property
-    def pid(self) -> int | None:
-        """The worker's process id."""
-        return self._proc.pid
