@@ -47,15 +47,18 @@ def mission_file(world_name: str) -> Path:
 
 
 MISSION_FILE = mission_file("maze")
+VIO_OCCUPIED_LOGODDS = 1.2  # --nav vio: two hits make a wall (companion.mapping.grid)
 
 
 def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.inf,
         out_root: Path = Path("results/demo"), fault: str = "", world_name: str = "maze",
-        gui: bool = False) -> int:
+        gui: bool = False, nav: str = "mocap") -> int:
     """Fly the demo mission and print its summary; return an exit code.
 
     ``fault``: sitl.faults spec(s) to inject (rotor index 0-3, sim time in s); a bad spec
-    raises VegError before anything starts.
+    raises VegError before anything starts. ``nav``: ``mocap`` (ground-truth position and
+    landmarks) or ``vio`` (the companion's VIO component on the rendered camera: the FC's
+    only position source and the map's only points).
     """
     from companion.fdi.component import FdiComponent
     from companion.fdi.emergency import LandingZone, navigator_planner
@@ -71,6 +74,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     from sitl.session import GroundTruthWriter
 
     faults = parse_faults(fault) if fault else []
+    if nav not in ("mocap", "vio"):
+        raise VegError(f"--nav {nav!r}: give mocap or vio")
     from sitl.worlds import make_world
 
     make_world(world_name, seed)  # an unknown name: VegError naming the valid ones
@@ -82,18 +87,23 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
 
     console = Console()
     console.rule(f"[bold]Veg demo — {world_name}-survey mission, real firmware in SITL "
-                 "(stage: mocap)")
-    console.print("Stubbed at this stage: VIO (ground-truth position and wall landmarks are "
-                  "fed instead). Real: mission protocol, executor, mapping + planner, FDI + "
-                  "emergency landing, vision (rendered camera, Veg's detector, tracker, "
-                  "surveillance log), firmware.")
+                 f"(navigation: {nav})")
+    if nav == "mocap":
+        console.print("Stubbed at this stage: VIO (ground-truth position and wall landmarks "
+                      "are fed instead; --nav vio flies on VIO). Real: mission protocol, "
+                      "executor, mapping + planner, FDI + emergency landing, vision (rendered "
+                      "camera, Veg's detector, tracker, surveillance log), firmware.")
+    else:
+        console.print("No ground truth in the loop: VIO (rendered camera + the FC's IMU) is "
+                      "the FC's position and the map's points. Real: mission protocol, "
+                      "executor, mapping + planner, FDI + emergency landing, vision, firmware.")
     for f in faults:
         console.print(f"  [yellow]fault to inject:[/] {f.describe()}")
     mission = load_mission(path)
     run_dir = out_root / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     gcs_link = open_transport(gcs)
     sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world=world_name, faults=faults,
-                                  gui=gui))
+                                  gui=gui, mocap=nav == "mocap"))
     world = sim.vehicle.world
     forward = sim.fc_tx
 
@@ -144,10 +154,14 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         inbox = scan.feed(b"".join(gcs_codec.pack(m) for m in msgs))
         return scan.feed(b"".join(srv_codec.pack(m) for m in server.step(sim.t_s, inbox)))
 
+    from companion.mapping.grid import OccupancyGrid
     from companion.mapping.navigator import Navigator
     from companion.missionrun import MappedFlight, world_grid
 
     grid = world_grid(world)
+    if nav == "vio":  # VIO's landmarks are noisier than SITL's true ones: a wall needs two
+        # hits, else a stray point closes a corridor (seen: the maze's long corridor "blocked")
+        grid = OccupancyGrid(grid.spec, occupied_logodds=VIO_OCCUPIED_LOGODDS)
     navigator = Navigator(grid, v_max_m_s=mission.speed_m_s)
     executor = MissionExecutor(server.store, mission.origin, mission.speed_m_s,
                                navigator=navigator)
@@ -155,12 +169,22 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
                        zones=[LandingZone(z.name, z.n, z.e) for z in mission.landing_zones],
                        planner=navigator_planner(navigator),
                        on_fault=lambda rep: executor.abort(rep.describe()))
-    flight = MappedFlight(sim, executor, navigator, seed, fdi=fdi)
+    flight = MappedFlight(sim, executor, navigator, seed, fdi=fdi, truth_map=nav == "mocap")
+    vio = None
+    if nav == "vio":
+        from companion.vio.sitl_loop import SitlVio
+
+        vio = SitlVio(sim, world_name, seed, navigator=navigator)
+        sim.ticks_hook.insert(0, vio)  # before the pace hook: its frame time is sim time
     ok = True
     outcome = None
     interrupted = False
     try:
-        step("estimator healthy (attitude settled, mocap position)", sim.wait_healthy(5))
+        if vio is None:
+            step("estimator healthy (attitude settled, mocap position)", sim.wait_healthy(5))
+        else:
+            step("estimator healthy (attitude settled, VIO position)", sim.run_until(
+                lambda: bool(sim.fw.debug().att_ok) and bool(sim.fw.debug().vision_ok), 10.0))
         flight.look()
         step(f"mission uploaded by the mission protocol ({len(mission_items(mission))} items)",
              upload_exchange(exchange, mission_items(mission)) == 0)
@@ -169,7 +193,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         from companion.demo_live import LiveView
 
         live = LiveView(console, sim, executor, navigator, fdi, camera,
-                        len(mission_items(mission)))
+                        len(mission_items(mission)), vio=vio)
         sim.ticks_hook.append(live)
         with live:
             outcome = flight.fly(180.0, lambda t, text: console.print(f"       t={t:5.1f} s  "
@@ -206,6 +230,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         gt.close()
         if camera is not None:
             camera.close()
+        if vio is not None:
+            vio.close()
         gcs_link.close()
     wall = time.monotonic() - wall0
     pos = np.array([s.pos for s in sim.log])
@@ -233,9 +259,12 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         else:
             fault_rows.append(row)  # reported without an injected fault: a false alarm
     end = sim.vehicle.state.pos_m
+    vio_err = np.array(vio.errors_m) if vio is not None and vio.errors_m else None
     summary = {
         "stage": "mission protocol + executor + mapping/planner + FDI + vision + real firmware "
-                 "in SITL; mocap and ground-truth landmarks instead of VIO",
+                 "in SITL; " + ("mocap and ground-truth landmarks instead of VIO"
+                                if vio is None else "VIO in the loop, no ground truth"),
+        "navigation": nav,
         "planner": {"replans": navigator.replans, "path_switches": navigator.switches,
                     "map_cells_known": int(grid.known().sum()),
                     "map_cells_occupied": int(grid.occupied().sum())},
@@ -251,7 +280,15 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         else None,
         "landing_offset_m": round(math.hypot(end[0] - zone.north_m, end[1] - zone.east_m), 3),
         "hard_contacts": sim.vehicle.hard_contacts, "collisions": sim.vehicle.collisions,
-        "ate_m": None, "faults": fault_rows,
+        "ate_m": round(float(np.sqrt(np.mean(vio_err ** 2))), 3) if vio_err is not None
+        else None,
+        "vio": None if vio is None else {
+            "estimates_sent": vio.sent, "resets": vio.vio.reset_counter,
+            "error_mean_m": round(float(np.mean(vio_err)), 3) if vio_err is not None else None,
+            "error_max_m": round(float(np.max(vio_err)), 3) if vio_err is not None else None,
+            "frame_ms_mean": round(1e3 * float(np.mean(vio.latencies_s)), 1)
+            if vio.latencies_s else None, "statustexts": vio.statustexts[-10:]},
+        "faults": fault_rows,
         "vision": camera.summary(world) if camera is not None else None,
         "landing_zone": zone.name,
         "world": f"{world_name} seed {seed}", "groundtruth": str(gt.path),
@@ -268,7 +305,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     events += outcome.events if outcome is not None else []
     summary["report"] = str(write_report(
         run_dir, summary, sim.log, sorted(events),
-        dict(Counter(m.get_type() for m in sim.messages))))
+        dict(Counter(m.get_type() for m in sim.messages)),
+        None if vio is None else (np.array(vio.error_times_s), np.array(vio.errors_m))))
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     print_table("Veg demo summary", ["item", "value"], [
         ["result", "OK" if ok else "FAILED"],
@@ -293,7 +331,10 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         ["objects found (track within 1 m)", "-" if camera is None else
          f"{summary['vision']['objects_found']}/{summary['vision']['objects_in_world']} "
          f"(position error {summary['vision']['position_error_mean_m']} m)"],
-        ["ATE", "not yet (VIO not in the loop)"],
+        ["ATE (VIO vs ground truth, unaligned RMSE)",
+         "mocap in the loop (--nav vio flies on VIO)" if vio is None else
+         f"{summary['ate_m']} m (max {summary['vio']['error_max_m']} m, "
+         f"{summary['vio']['resets']} resets)"],
         ["outputs", str(run_dir)],
     ], console)
     sim.vehicle.close()

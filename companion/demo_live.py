@@ -17,9 +17,9 @@ class LiveView:
     """A lockstep tick hook that redraws the status table (see the module docstring)."""
 
     def __init__(self, console: Console, sim, executor, navigator, fdi, camera: Any,
-                 n_items: int, hz: float = 4.0) -> None:
+                 n_items: int, hz: float = 4.0, vio: Any = None) -> None:
         self.sim, self.executor, self.navigator = sim, executor, navigator
-        self.fdi, self.camera = fdi, camera
+        self.fdi, self.camera, self.vio = fdi, camera, vio  # vio: a SitlVio, or None (mocap)
         self.enabled = console.is_terminal
         self.period_s = 1.0 / hz
         self._next = 0.0
@@ -45,7 +45,12 @@ class LiveView:
         t.add_row("mode", f"{sim.mode()}{' (armed)' if sim.fw.debug().armed else ''}")
         t.add_row("position NED", f"{s.pos_m[0]:6.2f} {s.pos_m[1]:6.2f} {s.pos_m[2]:6.2f} m")
         t.add_row("battery", f"{sim.voltage_v:.2f} V, {sim.current_a:.1f} A")
-        t.add_row("navigation", "mocap (VIO not in the loop)")
+        if self.vio is None:
+            t.add_row("navigation", "mocap (VIO not in the loop)")
+        else:
+            c = self.vio.component
+            t.add_row("navigation", f"VIO: {c.tracking}, {c.sent} estimates, "
+                                    f"{c.latency_s * 1e3:.0f} ms/frame")
         t.add_row("planner", f"{self.navigator.replans} replans, "
                              f"{self.navigator.switches} path switches")
         st = self.fdi.detector.status

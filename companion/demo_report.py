@@ -84,9 +84,29 @@ def _detections(db: Path, limit: int = 60) -> str:
     return "\n".join(out)
 
 
+def _vio_plot(t_s: np.ndarray, err_m: np.ndarray) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3))
+    ax.plot(t_s, err_m, "r-", lw=1)
+    ax.set_xlabel("sim time s")
+    ax.set_ylabel("VIO position error m")
+    ax.grid(alpha=0.3)
+    ax.set_title("VIO (what the FC flies on) against the ground truth")
+    fig.tight_layout()
+    data = _png_data(fig)
+    plt.close(fig)
+    return data
+
+
 def write_report(run_dir: Path, summary: dict, log, events: list[tuple[float, str]],
-                 link_counts: dict[str, int]) -> Path:
-    """Write ``run_dir/report.html``; returns its path."""
+                 link_counts: dict[str, int],
+                 vio_errors: tuple[np.ndarray, np.ndarray] | None = None) -> Path:
+    """Write ``run_dir/report.html``; returns its path. ``vio_errors``: (times, errors) of
+    VIO against the ground truth when VIO flew the mission."""
     run_dir = Path(run_dir)
     parts = ["<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
              "<title>Veg demo report</title><style>body{font-family:sans-serif;max-width:"
@@ -95,9 +115,9 @@ def write_report(run_dir: Path, summary: dict, log, events: list[tuple[float, st
              f"<h1>Veg demo: {html.escape(str(summary.get('world', '')))}</h1>",
              f"<p><b>{'OK' if summary.get('ok') else 'FAILED'}</b> &mdash; stage: "
              f"{html.escape(summary.get('stage', ''))}</p>", "<h2>Summary</h2><table>"]
-    for key in ("sim_time_s", "wall_time_s", "distance_m", "planned_deviation_mean_m",
-                "planned_deviation_max_m", "landing_zone", "landing_offset_m",
-                "hard_contacts", "collisions"):
+    for key in ("navigation", "sim_time_s", "wall_time_s", "distance_m",
+                "planned_deviation_mean_m", "planned_deviation_max_m", "landing_zone",
+                "landing_offset_m", "hard_contacts", "collisions", "ate_m"):
         parts.append(f"<tr><th>{key}</th><td>{html.escape(str(summary.get(key)))}</td></tr>")
     vision = summary.get("vision") or {}
     for key in ("frames", "detections", "tracks", "objects_found", "objects_in_world",
@@ -108,6 +128,12 @@ def write_report(run_dir: Path, summary: dict, log, events: list[tuple[float, st
     if summary.get("plot") and Path(summary["plot"]).is_file():
         parts.append("<h2>Trajectory over the occupancy grid</h2>"
                      f"<img alt='trajectory' src='{_file_data(Path(summary['plot']))}'>")
+    if vio_errors is not None and len(vio_errors[0]) > 1:
+        vio = summary.get("vio") or {}
+        parts.append(f"<h2>VIO error against the ground truth</h2><p>RMSE "
+                     f"{summary.get('ate_m')} m, max {vio.get('error_max_m')} m, "
+                     f"{vio.get('resets')} resets, {vio.get('estimates_sent')} estimates sent "
+                     f"to the FC</p><img alt='VIO error' src='{_vio_plot(*vio_errors)}'>")
     if len(log) > 2:
         parts.append("<h2>Altitude, attitude, motors</h2>"
                      f"<img alt='time plots' src='{_time_plots(log, summary.get('faults', []))}'>")

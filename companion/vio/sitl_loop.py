@@ -68,6 +68,7 @@ class SitlVio:
         self._frame: Frame | None = None
         self.latencies_s: list[float] = []
         self.errors_m: list[float] = []  # VIO vs truth at each output (for the record)
+        self.error_times_s: list[float] = []
         self.statustexts: list[str] = []
 
     @property
@@ -88,6 +89,7 @@ class SitlVio:
         self.latencies_s.append(o.latency_s)
         if o.state.tracking != "lost":
             self.errors_m.append(float(np.linalg.norm(o.state.pos - self.sim.vehicle.state.pos_m)))
+            self.error_times_s.append(self.sim.t_s)
         if self.navigator is not None and o.camera_ned is not None:
             self.navigator.grid.mark_free(o.state.pos[0], o.state.pos[1], VEHICLE_RADIUS_M)
             if len(o.map_points):

@@ -230,6 +230,23 @@ def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
     _report_loads_in_a_browser(tmp_path / doc["report"], tmp_path)
 
 
+@pytest.mark.slow
+@pytest.mark.sitl
+@pytest.mark.timeout(600)  # ~70 s of wall time here; VIO runs at every camera frame
+def test_demo_flies_the_maze_on_vio_with_no_ground_truth_in_the_loop(tmp_path):
+    r = veg("demo", "--nav", "vio", "--gcs", "udpout:127.0.0.1:9", cwd=tmp_path, timeout=580)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "No ground truth in the loop" in r.stdout and "Stubbed" not in r.stdout
+    (summary,) = (tmp_path / "results" / "demo").glob("*/summary.json")
+    doc = json.loads(summary.read_text())
+    assert doc["navigation"] == "vio" and doc["ok"] and doc["collisions"] == 0
+    # generous: the demo's figure is in the README (ATE 0.22 m on seed 0 here)
+    assert doc["ate_m"] is not None and doc["ate_m"] < 0.6
+    assert doc["vio"]["estimates_sent"] > 100 and doc["landing_offset_m"] < 0.6
+    html = (tmp_path / doc["report"]).read_text()
+    assert "VIO error against the ground truth" in html
+
+
 def _report_loads_in_a_browser(report, tmp_path):
     """Debian's chromium, headless: the page loads with no console error and shows the
     plots (the screenshot is far from blank where they are)."""
@@ -330,6 +347,7 @@ def test_demo_flies_the_survey_of_the_other_worlds(tmp_path, world):
     (["--fault", "motor=7,at=1"], "motor must be 0, 1, 2 or 3"),
     (["--world", "moon"], "unknown world 'moon'; valid worlds: maze, field, hall"),
     (["--speed", "-1"], "give a positive number or 'max'"),
+    (["--nav", "gps"], "invalid choice: 'gps' (choose from 'mocap', 'vio')"),
 ])
 def test_demo_bad_input_is_one_clear_line_exit_2(args, says):
     r = veg("demo", *args)
