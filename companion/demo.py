@@ -4,21 +4,23 @@ STAGE: the world's survey mission (``missions/<world>_survey.yaml``: the maze by
 the open field or the hall) is uploaded through the MAVLink mission protocol to the
 companion's mission server and flown by the companion's mission executor on the real
 firmware in that pybullet world, through the FC's offboard interface, and landed on its
-last zone. Every horizontal move goes through the planner (A*
-on the occupancy grid, string pulling, timed trajectory, 1 Hz replanning), and the grid is
-built while flying from the walls in the forward camera's field of view. Position and the
-map points come from ground truth ("mocap" and SITL landmarks) because VIO does not close
-the loop yet: the output says so. The forward camera is rendered at 5 Hz in flight and its
-frames go through the vision pipeline (companion/demo_vision.py: Veg's detector, tracker,
-ground positions, surveillance.sqlite), scored against the world's true objects. The FDI
-component (rotor-fault detection and emergency landing, companion/fdi) listens to the FC
-beside the executor on every flight; ``fault`` injects rotor faults (sitl.faults specs, e.g.
-``motor=2,at=40``), and then the emergency path runs: detection, mission abort, motor-loss
-mode, the zone (the mission's landing zones, routed through the space the map has seen free;
-none reachable: where it is), descent, disarm. The FC's telemetry is forwarded to a ground-
-station UDP endpoint, so QGroundControl or MAVProxy can watch (at the demo's speed). Writes
-``results/demo/<run>/``: summary.json, report.html (self-contained), flight.png,
-groundtruth.csv, surveillance.sqlite (and its crops).
+last zone. Every horizontal move goes through the planner (A* on the occupancy grid, string
+pulling, timed trajectory, 1 Hz replanning), and the grid is built while flying from the
+walls in the forward camera's field of view. Position and the map points come from ground
+truth ("mocap" and SITL landmarks) by default, and the output says so; with ``nav="vio"``
+(``--nav vio``) the companion's VIO component on the rendered camera is the FC's only
+position source and the map's only points (companion.vio.sitl_loop). The forward camera is
+rendered at 5 Hz in flight and its frames go through the vision pipeline
+(companion/demo_vision.py: Veg's detector, tracker, ground positions, surveillance.sqlite),
+scored against the world's true objects. The FDI component (rotor-fault detection and
+emergency landing, companion/fdi) listens to the FC beside the executor on every flight;
+``fault`` injects rotor faults (sitl.faults specs, e.g. ``motor=2,at=40``), and then the
+emergency path runs: detection, mission abort, motor-loss mode, the zone (the mission's
+landing zones, routed through the space the map has seen free; none reachable: where it
+is), descent, disarm. The FC's telemetry is forwarded to a ground- station UDP endpoint, so
+QGroundControl or MAVProxy can watch (at the demo's speed). Writes ``results/demo/<run>/``:
+summary.json, report.html (self-contained), flight.png, groundtruth.csv,
+surveillance.sqlite (and its crops).
 """
 
 from __future__ import annotations

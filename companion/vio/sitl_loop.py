@@ -1,15 +1,13 @@
 """VIO in the SITL loop: the companion's VIO component (companion.vio.component) on the
-simulator's camera, in lockstep. Used by companion.vio.closed_loop (``veg bench vio``);
-not yet by the demo or the maze bench (below).
+simulator's camera, in lockstep. Used by companion.vio.closed_loop (``veg bench vio``) and
+``veg demo --nav vio``; not yet by the maze bench.
 
-Status, maze survey (seed 0, 320 x 240): with zero-velocity updates on the ground, each
-landmark (seen in >= 5 keyframes) put into the map once, and a map that needs two hits
-for a wall (``OccupancyGrid(occupied_logodds=1.2)``), the whole mission flies on VIO alone:
-every item reached, landed, but with 7 wall contacts: VIO drifts late in the flight (mean
-error 1.5 m, max 7 m, most of it in the last corridor) and the FC, which trusts every
-estimate it gets, follows it. Over the first 30 s the error is 0.03 m mean. Needed before
-this replaces mocap in the demo and benches: find the late drift, VIO health gating what
-goes to the FC (stop sending, so that the FC's vision-lost failsafe lands), relocalisation.
+Status (this 2-core VM, 320 x 240): ``veg demo --nav vio`` flies the maze survey (seed 0)
+on VIO alone, no contact, ATE 0.22 m; the map needs two hits per wall
+(``OccupancyGrid(occupied_logodds=1.2)``), else a stray VIO point closes the long corridor.
+The hall and field surveys do not finish: VIO degrades long enough that its covariance
+passes the FC's gate and the FC's vision-lost failsafe lands the vehicle. Not built:
+relocalisation.
 
 Camera frames rendered at the true pose, the FC's HIGHRES_IMU in,
 VISION_POSITION_ESTIMATE out to the FC, VIO landmarks out to the map. No ground truth
