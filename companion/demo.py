@@ -17,7 +17,7 @@ emergency landing, companion/fdi) listens to the FC beside the executor on every
 ``fault`` injects rotor faults (sitl.faults specs, e.g. ``motor=2,at=40``), and then the
 emergency path runs: detection, mission abort, motor-loss mode, the zone (the mission's
 landing zones, routed through the space the map has seen free; none reachable: where it
-is), descent, disarm. The FC's telemetry is forwarded to a ground- station UDP endpoint, so
+is), descent, disarm. The FC's telemetry is forwarded to a ground-station UDP endpoint, so
 QGroundControl or MAVProxy can watch (at the demo's speed). Writes ``results/demo/<run>/``:
 summary.json, report.html (self-contained), flight.png, groundtruth.csv,
 surveillance.sqlite (and its crops).
