@@ -49,7 +49,6 @@ def mission_file(world_name: str) -> Path:
 
 
 MISSION_FILE = mission_file("maze")
-VIO_OCCUPIED_LOGODDS = 1.2  # --nav vio: two hits make a wall (companion.mapping.grid)
 
 
 def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.inf,
@@ -156,14 +155,14 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         inbox = scan.feed(b"".join(gcs_codec.pack(m) for m in msgs))
         return scan.feed(b"".join(srv_codec.pack(m) for m in server.step(sim.t_s, inbox)))
 
-    from companion.mapping.grid import OccupancyGrid
     from companion.mapping.navigator import Navigator
     from companion.missionrun import MappedFlight, world_grid
 
     grid = world_grid(world)
-    if nav == "vio":  # VIO's landmarks are noisier than SITL's true ones: a wall needs two
-        # hits, else a stray point closes a corridor (seen: the maze's long corridor "blocked")
-        grid = OccupancyGrid(grid.spec, occupied_logodds=VIO_OCCUPIED_LOGODDS)
+    if nav == "vio":
+        from companion.vio.sitl_loop import vio_grid
+
+        grid = vio_grid(grid)
     navigator = Navigator(grid, v_max_m_s=mission.speed_m_s)
     executor = MissionExecutor(server.store, mission.origin, mission.speed_m_s,
                                navigator=navigator)
@@ -185,8 +184,9 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         if vio is None:
             step("estimator healthy (attitude settled, mocap position)", sim.wait_healthy(5))
         else:
-            step("estimator healthy (attitude settled, VIO position)", sim.run_until(
-                lambda: bool(sim.fw.debug().att_ok) and bool(sim.fw.debug().vision_ok), 10.0))
+            from companion.vio.sitl_loop import wait_vio_position
+
+            step("estimator healthy (attitude settled, VIO position)", wait_vio_position(sim))
         flight.look()
         step(f"mission uploaded by the mission protocol ({len(mission_items(mission))} items)",
              upload_exchange(exchange, mission_items(mission)) == 0)

@@ -6,10 +6,14 @@ cell and a landing there, every move through the navigator (A* on the occupancy 
 in flight, string pulling, timed trajectory, 1 Hz replanning) — the planner does not know
 the maze in advance and explores through unknown space optimistically.
 
-STAGE, said in the output and the JSON: position comes from ground truth (mocap) and map
-points from ground-truth landmarks in the camera's field of view, because VIO (issue 6) is
-not built yet. This is therefore not yet the "no ground truth in the loop" run that issue 7
-asks for, and relocalizations cannot be counted; the planner, controller and map are real.
+STAGE, said in the output and the JSON: by default position comes from ground truth
+(mocap) and map points from ground-truth landmarks in the camera's field of view. With
+``--nav vio`` it is the run issue 7 asks for, no ground truth in the loop: the companion's
+VIO component (companion.vio.sitl_loop) on the rendered camera is the FC's only position
+source and its landmarks (two hits per wall) the map's only points; the navigator creeps
+into unseen space at ``VIO_CREEP_M_S`` (a monocular map grows only while the camera
+translates, so waiting to see first waits for ever). VIO's error against the truth and its
+resets are reported; relocalisation is not built, so there is none to count.
 
 Metrics per trial: success (mission done, landed within 0.5 m of the goal, the most the
 navigator moves a goal off an obstacle it turns out to be next to, and no collision),
@@ -28,6 +32,7 @@ import numpy as np
 from companion.bench.results import RESULTS_DIR, print_provenance, print_table, write_result
 
 ALT_M = 1.2
+VIO_CREEP_M_S = 0.2  # --nav vio: the navigator creeps into unseen space (see Navigator)
 PAPER = {"path_m": 13.2, "deviation_m": "< 0.35 avg", "success": "5/5 (100 %)",
          "relocalizations": "1-2 per run"}
 
@@ -55,9 +60,12 @@ def _true_shortest_m(world, start_ne, radius_m) -> float:
     return math.nan if p is None else p.length_m(cell)
 
 
-def trial(seed: int, out_dir=None, clearance_m: float | None = None) -> dict:
+def trial(seed: int, out_dir=None, clearance_m: float | None = None,
+          nav_source: str = "mocap") -> dict:
     """One maze flight; returns its metrics. ``clearance_m``: the legs' preferred clearance
-    from obstacles (None: the navigator's default, shortest paths at its radius)."""
+    from obstacles (None: the navigator's default, shortest paths at its radius);
+    ``nav_source``: ``mocap`` (ground-truth position and landmarks) or ``vio`` (the
+    companion's VIO component on the rendered camera, no ground truth in the loop)."""
     from companion.mapping.navigator import PREFERRED_CLEARANCE_M, Navigator
     from companion.mission.executor import MissionExecutor
     from companion.mission.protocol import MissionStore
@@ -65,19 +73,29 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None) -> dict:
     from companion.missionrun import MappedFlight, plot_flight, polyline_distances, world_grid
     from sitl.lockstep import Lockstep, LockstepConfig
 
-    sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world="maze"))
+    vio_on = nav_source == "vio"
+    sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world="maze", mocap=not vio_on))
+    vio = None
     try:
         world = sim.vehicle.world
         grid = world_grid(world)
+        if vio_on:
+            from companion.vio.sitl_loop import SitlVio, vio_grid, wait_vio_position
+
+            grid = vio_grid(grid)
         nav = Navigator(grid, v_max_m_s=0.8,
-                        prefer_clearance_m=clearance_m or PREFERRED_CLEARANCE_M)
+                        prefer_clearance_m=clearance_m or PREFERRED_CLEARANCE_M,
+                        creep_m_s=VIO_CREEP_M_S if vio_on else 0.0)
         origin = Origin()
         ex = MissionExecutor(MissionStore(mission=_items(world, origin)), origin, 0.8,
                              navigator=nav)
-        if not sim.wait_healthy(5):
+        if vio_on:
+            vio = SitlVio(sim, "maze", seed, navigator=nav)
+            sim.ticks_hook.insert(0, vio)
+        if not (wait_vio_position(sim) if vio_on else sim.wait_healthy(5)):
             return {"seed": seed, "success": 0, "reason": "estimator not healthy"}
         t0 = sim.t_s
-        out = MappedFlight(sim, ex, nav, seed).fly(timeout_s=240.0)
+        out = MappedFlight(sim, ex, nav, seed, truth_map=not vio_on).fly(timeout_s=240.0)
         pos = np.array([s.pos for s in sim.log])
         air = pos[pos[:, 2] < -0.8 * ALT_M]
         dev = polyline_distances(air[:, :2], out.commanded) if len(air) and \
@@ -95,24 +113,32 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None) -> dict:
              "time_s": out.t_end_s - t0, "collisions": collisions,
              "hard_contacts": sim.vehicle.hard_contacts, "landing_offset_m": offset,
              "replans": nav.replans, "switches": nav.switches}
+        if vio is not None:
+            err = np.array(vio.errors_m) if vio.errors_m else np.array([math.nan])
+            m.update({"vio_error_mean_m": float(np.mean(err)),
+                      "vio_error_max_m": float(np.max(err)),
+                      "vio_resets": vio.vio.reset_counter})
         if out_dir is not None:
             plot_flight(out_dir / f"trial_{seed:03d}.png", world, sim.log,
                         np.array([world.start[:2], world.goal]), grid, out.commanded,
                         title=f"maze seed {seed}: {'success' if ok else 'FAILED'}")
         return m
     finally:
+        if vio is not None:
+            vio.close()
         sim.vehicle.close()
 
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None,
-        clearance_m: float | None = None) -> dict[str, float]:
+        clearance_m: float | None = None, nav_source: str = "mocap") -> dict[str, float]:
     """Fly the trials, print the table beside the paper's, write JSON and figures.
-    ``clearance_m``: the legs' preferred clearance (None: the navigator's default)."""
+    ``clearance_m``: the legs' preferred clearance (None: the navigator's default);
+    ``nav_source``: ``mocap`` or ``vio`` (see :func:`trial`)."""
     n = trials or (3 if quick else 20)
     out_dir = RESULTS_DIR / "bench" / "maze"
     results = []
     for k in range(n):
-        r = trial(seed + k, out_dir, clearance_m)
+        r = trial(seed + k, out_dir, clearance_m, nav_source)
         results.append(r)
         print(f"trial {k + 1}/{n} (seed {seed + k}): "
               f"{'success' if r['success'] else 'FAILED ' + r.get('reason', '')} "
@@ -120,7 +146,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
               f"deviation {r.get('deviation_mean_m', math.nan):.3f} m mean", flush=True)
     ok = [r for r in results if r["success"]]
     key = ("path_m", "shortest_m", "deviation_mean_m", "deviation_max_m", "time_s",
-           "collisions", "replans")
+           "collisions", "replans", "vio_error_mean_m", "vio_error_max_m", "vio_resets")
 
     def mean(name, rows=results):
         vals = [r[name] for r in rows if name in r and np.isfinite(r[name])]
@@ -130,7 +156,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
 
     m: dict[str, float] = {"trials": n, "successes": len(ok), "success_rate": len(ok) / n,
                            "leg_clearance_m": clearance_m or PREFERRED_CLEARANCE_M,
-                           "stage_ground_truth_in_loop": 1, "relocalizations": math.nan}
+                           "stage_ground_truth_in_loop": int(nav_source == "mocap"),
+                           "relocalizations": math.nan}
     for name in key:
         m[f"{name}_mean"] = mean(name)
     m["deviation_max_m_worst"] = max((r.get("deviation_max_m", math.nan) for r in results),
@@ -141,8 +168,14 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
         for name in (*key, "success", "landing_offset_m"):
             if name in r:
                 m[f"seed{r['seed']}_{name}"] = r[name]
+    stage = ("mocap + ground-truth landmarks" if nav_source == "mocap" else
+             "VIO in the loop, no ground truth; map from VIO's landmarks")
+    vio_row = (["VIO error vs truth (mean of means / worst)",
+                f"{m['vio_error_mean_m_mean']:.3f} / "
+                f"{max(r.get('vio_error_max_m', math.nan) for r in results):.3f} m", "-"]
+               if nav_source == "vio" else ["VIO", "not in the loop (--nav vio)", "-"])
     print_table(
-        f"veg bench maze: {n} seeded mazes (STAGE: mocap + ground-truth landmarks, no VIO yet)",
+        f"veg bench maze: {n} seeded mazes (STAGE: {stage})",
         ["metric", "Veg (this run)", "paper Table 12"],
         [["path length (mean)", f"{m['path_m_mean']:.1f} m (shortest "
                                 f"{m['shortest_m_mean']:.1f} m)", f"{PAPER['path_m']} m"],
@@ -153,7 +186,10 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
          ["mission time (mean)", f"{m['time_s_mean']:.1f} s", "-"],
          ["collisions (mean)", f"{m['collisions_mean']:.2f}", "-"],
          ["replans (mean)", f"{m['replans_mean']:.1f}", "1 Hz"],
-         ["relocalizations", "n/a (ground truth)", PAPER["relocalizations"]]])
+         vio_row,
+         ["relocalizations", "not built (VIO resets: "
+                             f"{m['vio_resets_mean']:.1f} mean)" if nav_source == "vio"
+          else "n/a (ground truth)", PAPER["relocalizations"]]])
     path = write_result("maze", m, seed)
     print(f"figures: {out_dir}/trial_*.png")
     print_provenance(seed, path)

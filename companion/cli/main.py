@@ -56,6 +56,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise VegError(f"--clearance {args.clearance:g}: give metres from the "
                            "navigator's 0.35 m radius (shortest paths) to 1")
         kwargs["clearance_m"] = args.clearance
+    if args.nav != "mocap":
+        if args.name != "maze":
+            raise VegError(f"--nav applies to `veg bench maze` (and `veg demo`), not to "
+                           f"{args.name!r}")
+        kwargs["nav_source"] = args.nav
     for opt in ("coco", "faces"):
         if getattr(args, opt):
             if args.name != "vision":
@@ -536,6 +541,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--trials", type=int, default=0,
                    help="maze: seeded mazes (20); faults: trials per scenario and FDI (10)")
+    p.add_argument("--nav", choices=("mocap", "vio"), default="mocap",
+                   help="maze: the FC's position and the map from mocap + true landmarks "
+                        "(default) or from VIO (no ground truth in the loop)")
     p.add_argument("--clearance", type=float, default=0.0,
                    help="maze, faults: the mission legs' preferred clearance from obstacles "
                         "[m] (default the navigator's 0.5; 0.35: shortest paths at its radius)")

@@ -67,7 +67,8 @@ class Navigator:
                  method: str = "astar", switch_gain: float = 0.05,
                  goal_snap_m: float = 0.5, look_ahead_m: float = 0.8,
                  require_seen: bool = True,
-                 prefer_clearance_m: float = PREFERRED_CLEARANCE_M) -> None:
+                 prefer_clearance_m: float = PREFERRED_CLEARANCE_M,
+                 creep_m_s: float = 0.0) -> None:
         self.grid = grid
         self.v_max = v_max_m_s
         self.a_max = a_max_m_s2
@@ -80,6 +81,9 @@ class Navigator:
         self.goal_snap_m = goal_snap_m
         self.look_ahead_m = look_ahead_m
         self.require_seen = require_seen
+        # the least speed into unseen space: a monocular map (VIO) grows only while the
+        # camera translates (parallax), so waiting for it to be seen can wait forever
+        self.creep_m_s = creep_m_s
         self.leg: _Leg | None = None
         self.reason = ""
         self.replans = 0
@@ -318,7 +322,8 @@ class Navigator:
             stop_m = leg.v * leg.v / (2 * self.a_max) + UNSEEN_MARGIN_M + 0.5
             seen = self._seen_distance(leg, stop_m)
             if seen < stop_m:
-                v_seen = math.sqrt(2 * self.a_max * max(seen - UNSEEN_MARGIN_M, 0.0))
+                v_seen = max(math.sqrt(2 * self.a_max * max(seen - UNSEEN_MARGIN_M, 0.0)),
+                             self.creep_m_s)
                 if v_seen < v_cap:
                     v_cap = v_seen
                     self.waits += 1

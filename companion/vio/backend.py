@@ -187,16 +187,23 @@ class VioBackend:
 
     # ---- inputs ----
     def add_imu(self, t_s: float, gyro: np.ndarray, accel: np.ndarray) -> None:
-        """One IMU sample (FRD, specific force), held until the next sample (zero-order
-        hold): each is integrated over the time from its stamp to the next one's, and up to
-        a frame's time exactly, so every keyframe pose is the state at its image's time."""
+        """One IMU sample (FRD, specific force), taken as the rate at its stamp: between two
+        samples the mean of the two is integrated (the midpoint rule, as VINS-Mono's
+        preintegration), and a frame between two samples is reached with the latest one held
+        (zero-order hold), so that every keyframe pose is the state at its image's time.
+        (Holding each sample forward from its stamp instead put the IMU half a period, 5 ms,
+        behind the camera: 0.65 m of error in one keyframe at a maze corner where the
+        vehicle pitched 8.6 deg in 0.1 s. The FC's HIGHRES_IMU matches the true rate best
+        at its stamp, checked against the SITL truth.)"""
         gyro, accel = np.asarray(gyro, float), np.asarray(accel, float)
         self._max_rate = max(self._max_rate, float(np.linalg.norm(gyro - self._gyro_bias())))
         if not self._started:
             self._rest_acc.append(accel)
             self._rest_gyro.append(gyro)
             del self._rest_acc[:-self.cfg.rest_window], self._rest_gyro[:-self.cfg.rest_window]
-        else:
+        elif self._last_sample is not None:
+            held = self._last_sample
+            self._last_sample = (0.5 * (held[0] + gyro), 0.5 * (held[1] + accel))
             self._integrate_to(t_s)
         self._last_sample = (gyro, accel)
         self._t_last_imu = t_s

@@ -99,7 +99,7 @@ def fly_hover_and_square(world: str = "hall", seed: int = 0, width: int = 320,
         A step of the flight the FC refused (arming, take-off, offboard) or VIO never
         started: the message says which.
     """
-    from companion.vio.sitl_loop import SitlVio
+    from companion.vio.sitl_loop import SitlVio, wait_vio_position
     from sitl.lockstep import Lockstep, LockstepConfig
 
     sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world=world, mocap=False))
@@ -108,8 +108,7 @@ def fly_hover_and_square(world: str = "hall", seed: int = 0, width: int = 320,
     mav = sim.mav
     try:
         home = sim.vehicle.state.pos_m.copy()
-        if not sim.run_until(lambda: bool(sim.fw.debug().att_ok)
-                             and bool(sim.fw.debug().vision_ok), 10.0):
+        if not wait_vio_position(sim):
             raise RuntimeError("the FC never got a fresh VIO position on the ground")
         sim.run(1.0)
         if sim.arm() != mav.MAV_RESULT_ACCEPTED:

@@ -37,6 +37,23 @@ from companion.vio.component import InlineVio, VioComponent, VioOutput, VioOutpu
 from companion.vio.sources import Frame
 from sitl.rigid_body import quat_to_euler
 
+#: a map built from VIO's landmarks needs two hits per wall: they are noisier than the SITL
+#: ground-truth landmarks, and one stray point closed the maze's long corridor
+VIO_OCCUPIED_LOGODDS = 1.2
+
+
+def vio_grid(grid):
+    """An empty occupancy grid like ``grid`` for VIO's landmarks (two hits per wall)."""
+    from companion.mapping.grid import OccupancyGrid
+
+    return OccupancyGrid(grid.spec, occupied_logodds=VIO_OCCUPIED_LOGODDS)
+
+
+def wait_vio_position(sim, timeout_s: float = 10.0) -> bool:
+    """Step until the FC's attitude has settled and it holds a fresh VIO position."""
+    return sim.run_until(lambda: bool(sim.fw.debug().att_ok)
+                         and bool(sim.fw.debug().vision_ok), timeout_s)
+
 
 class SitlVio:
     """Runs the VIO component on the simulator's camera and IMU (see the module notes)."""

@@ -169,3 +169,16 @@ def test_navigator_routes_keep_the_preferred_clearance_where_there_is_room():
     assert least_clearance(wide) >= nav.prefer_clearance_m - 0.1  # round the wall's end
     assert least_clearance(tight) < nav.prefer_clearance_m - 0.1  # the shortest hugs it
     assert nav.radius_m == 0.35 and nav.prefer_clearance_m == 0.5  # route() restored them
+
+
+def test_a_creep_speed_goes_on_into_unseen_space_a_monocular_map_needs_motion_for():
+    grid = OccupancyGrid(GridSpec(size_m=(8.0, 8.0)))
+    nav = Navigator(grid, v_max_m_s=1.0, a_max_m_s2=1.0, creep_m_s=0.2)
+    nav.update_map(np.array([[3.0, 4.0, 0.0]]), (1.0, 4.0, -1.0))  # seen to n = 3 only
+    assert nav.plan(0.0, (1.0, 4.0, -1.0), (7.0, 4.0, -1.0))
+    trace, _ = _follow(nav, 0.0, 20.0)
+    assert nav.waits > 0  # slowed where it had not seen ...
+    assert trace[:, 0].max() > 3.5  # ... but went on, at the creep speed, not stopped
+    speeds = np.linalg.norm(np.diff(trace[:, :2], axis=0), axis=1) / 0.05
+    unseen = trace[1:, 0] > 3.0
+    assert unseen.any() and speeds[unseen].max() < 0.2 + 1e-6  # creeping, not flying
