@@ -159,11 +159,12 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     from companion.missionrun import MappedFlight, world_grid
 
     grid = world_grid(world)
+    creep = 0.0
     if nav == "vio":
-        from companion.vio.sitl_loop import vio_grid
+        from companion.vio.sitl_loop import VIO_CREEP_M_S, vio_grid
 
-        grid = vio_grid(grid)
-    navigator = Navigator(grid, v_max_m_s=mission.speed_m_s)
+        grid, creep = vio_grid(grid), VIO_CREEP_M_S
+    navigator = Navigator(grid, v_max_m_s=mission.speed_m_s, creep_m_s=creep)
     executor = MissionExecutor(server.store, mission.origin, mission.speed_m_s,
                                navigator=navigator)
     fdi = FdiComponent(RotorModel.from_airframe(sim.af),

@@ -11,7 +11,7 @@ STAGE, said in the output and the JSON: by default position comes from ground tr
 ``--nav vio`` it is the run issue 7 asks for, no ground truth in the loop: the companion's
 VIO component (companion.vio.sitl_loop) on the rendered camera is the FC's only position
 source and its landmarks (two hits per wall) the map's only points; the navigator creeps
-into unseen space at ``VIO_CREEP_M_S`` (a monocular map grows only while the camera
+into unseen space at ``sitl_loop.VIO_CREEP_M_S`` (a monocular map grows only while the camera
 translates, so waiting to see first waits for ever). VIO's error against the truth and its
 resets are reported; relocalisation is not built, so there is none to count.
 
@@ -32,7 +32,6 @@ import numpy as np
 from companion.bench.results import RESULTS_DIR, print_provenance, print_table, write_result
 
 ALT_M = 1.2
-VIO_CREEP_M_S = 0.2  # --nav vio: the navigator creeps into unseen space (see Navigator)
 PAPER = {"path_m": 13.2, "deviation_m": "< 0.35 avg", "success": "5/5 (100 %)",
          "relocalizations": "1-2 per run"}
 
@@ -80,19 +79,19 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
         world = sim.vehicle.world
         grid = world_grid(world)
         if vio_on:
-            from companion.vio.sitl_loop import SitlVio, vio_grid, wait_vio_position
+            from companion.vio import sitl_loop
 
-            grid = vio_grid(grid)
+            grid = sitl_loop.vio_grid(grid)
         nav = Navigator(grid, v_max_m_s=0.8,
                         prefer_clearance_m=clearance_m or PREFERRED_CLEARANCE_M,
-                        creep_m_s=VIO_CREEP_M_S if vio_on else 0.0)
+                        creep_m_s=sitl_loop.VIO_CREEP_M_S if vio_on else 0.0)
         origin = Origin()
         ex = MissionExecutor(MissionStore(mission=_items(world, origin)), origin, 0.8,
                              navigator=nav)
         if vio_on:
-            vio = SitlVio(sim, "maze", seed, navigator=nav)
+            vio = sitl_loop.SitlVio(sim, "maze", seed, navigator=nav)
             sim.ticks_hook.insert(0, vio)
-        if not (wait_vio_position(sim) if vio_on else sim.wait_healthy(5)):
+        if not (sitl_loop.wait_vio_position(sim) if vio_on else sim.wait_healthy(5)):
             return {"seed": seed, "success": 0, "reason": "estimator not healthy"}
         t0 = sim.t_s
         out = MappedFlight(sim, ex, nav, seed, truth_map=not vio_on).fly(timeout_s=240.0)

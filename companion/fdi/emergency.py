@@ -216,12 +216,15 @@ class EmergencyLanding:
             vel = self.brake_dir * (self.brake_speed - a * t)
             return np.array([p[0], p[1], self.z0]), np.array([vel[0], vel[1], 0.0])
         d, v = self._along(t - self.t_brake)
-        cum = np.concatenate([[0.0], np.cumsum(self.seg)])
-        i = int(np.clip(np.searchsorted(cum, d, side="right") - 1, 0, len(self.seg) - 1))
-        frac = (d - cum[i]) / self.seg[i] if self.seg[i] > 0 else 0.0
-        p = self.route[i] + frac * (self.route[i + 1] - self.route[i])
-        direction = (self.route[i + 1] - self.route[i]) / max(self.seg[i], 1e-9)
-        vel_ne = direction * v
+        if len(self.seg) == 0:  # already over the zone: a route of one point, descend there
+            p, vel_ne = np.asarray(self.route[0], dtype=float), np.zeros(2)
+        else:
+            cum = np.concatenate([[0.0], np.cumsum(self.seg)])
+            i = int(np.clip(np.searchsorted(cum, d, side="right") - 1, 0, len(self.seg) - 1))
+            frac = (d - cum[i]) / self.seg[i] if self.seg[i] > 0 else 0.0
+            p = self.route[i] + frac * (self.route[i + 1] - self.route[i])
+            direction = (self.route[i + 1] - self.route[i]) / max(self.seg[i], 1e-9)
+            vel_ne = direction * v
         if t < self.t_cruise_end:
             z, vz = self.z0, 0.0
         else:  # z(t) = z0 - v t (NED: z grows toward the ground), to below the surface

@@ -40,6 +40,9 @@ from sitl.rigid_body import quat_to_euler
 #: a map built from VIO's landmarks needs two hits per wall: they are noisier than the SITL
 #: ground-truth landmarks, and one stray point closed the maze's long corridor
 VIO_OCCUPIED_LOGODDS = 1.2
+#: a navigator on a VIO map creeps into unseen space at this speed [m/s]: a monocular map
+#: grows only while the camera translates, so waiting to see first can wait for ever
+VIO_CREEP_M_S = 0.2
 
 
 def vio_grid(grid):

@@ -199,6 +199,18 @@ def test_no_reachable_zone_means_landing_where_the_vehicle_is():
     assert p[:2].tolist() == [1.0, 2.0] and p[2] == pytest.approx(-0.2) and v[2] == 0.5
 
 
+def test_a_fault_over_the_zone_descends_there():
+    """A planner's route of one point (the vehicle already over the zone, seen in a VIO
+    demo's landing) is a descent in place, not an index error."""
+    pos = np.array([8.25, 8.25, -0.6])
+    choice = choose_zone([LandingZone("goal", 8.25, 8.25)], pos, 1.3, EmergencyConfig(),
+                         lambda start, goal: np.array([goal]))
+    landing = EmergencyLanding(choice, pos, 10.0, 1.3)
+    p, v = landing.target(11.0)
+    assert p[:2].tolist() == [8.25, 8.25] and v[:2].tolist() == [0.0, 0.0]
+    assert landing.target(20.0)[0][2] > pos[2]  # going down
+
+
 def test_emergency_routes_keep_clear_of_walls_and_out_of_unseen_space():
     from companion.mapping.grid import GridSpec, OccupancyGrid
     from companion.mapping.navigator import Navigator
