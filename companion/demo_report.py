@@ -15,8 +15,13 @@ import numpy as np
 
 
 def _png_data(fig) -> str:
+    """The figure laid out, as a data URI, and closed."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
 
 
@@ -53,10 +58,7 @@ def _time_plots(log, faults: list[dict]) -> str:
         a.legend(fontsize=7, loc="upper right")
         a.grid(alpha=0.3)
     fig.suptitle("flight (red dashed: fault injected, black dotted: fault reported)")
-    fig.tight_layout()
-    data = _png_data(fig)
-    plt.close(fig)
-    return data
+    return _png_data(fig)
 
 
 def _detections(db: Path, limit: int = 60) -> str:
@@ -96,10 +98,7 @@ def _vio_plot(t_s: np.ndarray, err_m: np.ndarray) -> str:
     ax.set_ylabel("VIO position error m")
     ax.grid(alpha=0.3)
     ax.set_title("VIO (what the FC flies on) against the ground truth")
-    fig.tight_layout()
-    data = _png_data(fig)
-    plt.close(fig)
-    return data
+    return _png_data(fig)
 
 
 def write_report(run_dir: Path, summary: dict, log, events: list[tuple[float, str]],
