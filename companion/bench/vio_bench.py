@@ -15,12 +15,14 @@ recording, the same front end (companion.vio.frontend) feeds
 
 Metrics (companion.vio.metrics, evo): ATE RMSE after SE3 alignment (no scale fitting) and
 after Sim3, unaligned error (what the FC gets), RPE over 1 m of path, scale error, VIO
-resets, VO tracking losses; per-frame latency (front + back end) and process CPU time per
-frame on this machine, and what that is as a share of one core at 10 Hz. VIO is scored on
-body poses, the baseline on camera poses (its own frame). Relocalisation (issue 6 item 4) is
-not built: there is no relocalisation count to report. The paper's Pi 4 figures (ORB-SLAM3
-at 10 Hz, 25-30 % CPU, 220 MB; Tables 5 and 10) are printed beside, not compared as if the
-machines were the same.
+resets, relocalisations (places recognised in the keyframe database, companion.vio.
+relocalisation), VO tracking losses; per-frame latency (front + back end + relocalisation)
+and process CPU time per frame on this machine, and what that is as a share of one core at
+10 Hz. VIO is scored on body poses, the baseline on camera poses (its own frame). The
+scenarios marked ``blackout`` are run again with the camera black for 3 s (``BLACKOUT_S``),
+with relocalisation and without, on the same recording: what relocalisation does after a
+tracking loss. The paper's Pi 4 figures (ORB-SLAM3 at 10 Hz, 25-30 % CPU, 220 MB; Tables 5
+and 10) are printed beside, not compared as if the machines were the same.
 
 Then the closed loop (issue 6 item 7, companion.vio.closed_loop): VIO instead of mocap, in
 the hall, the FC hovers 60 s (20 s with ``--quick``) and flies a 2 m square, scored on the
@@ -52,11 +54,14 @@ class Scenario:
     name: str
     world: str
     speed_m_s: float
+    blackout: bool = False  # also run VIO through a camera blackout on this recording
 
 
-SCENARIOS = (Scenario("maze_slow", "maze", 0.5), Scenario("maze_aggressive", "maze", 1.0),
-             Scenario("hall", "hall", 0.8), Scenario("field", "field", 1.5))
-QUICK = (Scenario("maze", "maze", 0.8),)
+SCENARIOS = (Scenario("maze_slow", "maze", 0.5, blackout=True),
+             Scenario("maze_aggressive", "maze", 1.0), Scenario("hall", "hall", 0.8, True),
+             Scenario("field", "field", 1.5))
+QUICK = (Scenario("maze", "maze", 0.8, blackout=True),)
+BLACKOUT_S = (20.0, 23.0)  # the camera black from/to, after the first frame [s]
 
 
 def _cpu_s() -> float:
@@ -93,13 +98,51 @@ def _run_baseline(a: dict, calib) -> tuple[object, float, float]:
     return vo, float(np.mean(lat)), cpu_ms
 
 
+def _vio_on(a: dict, calib, relocalise: bool = True) -> tuple[object, dict, dict]:
+    """VIO on a recording: the run, its evo scores, and its unaligned error over time."""
+    from companion.vio.metrics import trajectory_errors
+    from companion.vio.offline import run_vio
+
+    r = run_vio(a, calib, relocalise=relocalise)
+    vt = np.array([s.t_s for s in r.states])
+    vp = np.array([s.pos for s in r.states])
+    vq = np.array([s.q for s in r.states])
+    scores = trajectory_errors(vt, vp, vq, a["gt_t"], a["gt_pos"], a["gt_q"])
+    err = np.linalg.norm(vp - np.stack(
+        [np.interp(vt, a["gt_t"], a["gt_pos"][:, k]) for k in range(3)], axis=1), axis=1)
+    return r, scores.as_dict("vio_"), {"vio_t": vt, "vio": vp, "vio_err": err}
+
+
+def _blacked_out(a: dict) -> dict:
+    """The recording with the camera black over ``BLACKOUT_S`` (covered lens, lights out)."""
+    t = a["frames_t"] - a["frames_t"][0]
+    frames = a["frames"].copy()
+    frames[(t >= BLACKOUT_S[0]) & (t < BLACKOUT_S[1])] = 0
+    return {**a, "frames": frames}
+
+
+def _blackout_metrics(a: dict, calib) -> dict[str, float]:
+    """VIO through a camera blackout, with relocalisation and without."""
+    m: dict[str, float] = {"blackout_from_s": BLACKOUT_S[0], "blackout_to_s": BLACKOUT_S[1]}
+    b = _blacked_out(a)
+    for tag, reloc in (("reloc", True), ("noreloc", False)):
+        r, scores, f = _vio_on(b, calib, relocalise=reloc)
+        after = f["vio_t"] - a["frames_t"][0] >= BLACKOUT_S[1]
+        m.update({f"{tag}_vio_ate_se3_rmse_m": scores["vio_ate_se3_rmse_m"],
+                  f"{tag}_vio_unaligned_rmse_m": scores["vio_unaligned_rmse_m"],
+                  f"{tag}_err_after_mean_m": float(np.mean(f["vio_err"][after])),
+                  f"{tag}_err_end_m": float(f["vio_err"][-1]),
+                  f"{tag}_relocalisations": r.relocalisations,
+                  f"{tag}_resets": r.resets})
+    return m
+
+
 def _score(scn: Scenario, w: int, h: int, seed: int) -> tuple[dict[str, float], dict]:
     """Record one flight, run VIO and the baseline on it; metrics and what the figure needs."""
     from scipy.spatial.transform import Rotation
 
     from companion.vio.calibration import CameraCalibration
     from companion.vio.metrics import aligned_positions, trajectory_errors
-    from companion.vio.offline import run_vio
     from sitl.record import record_flight
 
     rec = record_flight(seed=seed, width=w, height=h, workers=2, world=scn.world,
@@ -107,13 +150,9 @@ def _score(scn: Scenario, w: int, h: int, seed: int) -> tuple[dict[str, float], 
     calib = CameraCalibration.model_validate(rec.calibration)
     a = rec.arrays()
     cpu0 = _cpu_s()
-    r = run_vio(a, calib)
+    r, vio, fig = _vio_on(a, calib)
     vio_cpu_ms = (_cpu_s() - cpu0) * 1e3 / max(len(a["frames"]), 1)
     st = r.states
-    vt = np.array([s.t_s for s in st])
-    vp = np.array([s.pos for s in st])
-    vq = np.array([s.q for s in st])
-    vio = trajectory_errors(vt, vp, vq, a["gt_t"], a["gt_pos"], a["gt_q"])
     vo, vo_ms, vo_cpu_ms = _run_baseline(a, calib)
     cam_c, cam_q = _camera_poses(a, calib)
     ot, op = np.array(vo.traj.t_s), np.array(vo.traj.pos)
@@ -123,17 +162,19 @@ def _score(scn: Scenario, w: int, h: int, seed: int) -> tuple[dict[str, float], 
                if c.tracking == "lost" and p.tracking != "lost")
     m = {"frames": len(a["frames"]), "duration_s": float(a["frames_t"][-1] - a["frames_t"][0]),
          "path_gt_m": r.path_gt_m, "keyframes": r.keyframes, "vio_resets": r.resets,
-         "vio_tracking_losses": lost,
+         "vio_tracking_losses": lost, "vio_relocalisations": r.relocalisations,
+         "vio_reloc_ms_per_frame": r.reloc_ms / max(len(a["frames"]), 1),
          "vio_frame_ms_mean": r.frame_latency_ms_mean, "vio_frame_ms_p95": r.frame_latency_ms_p95,
          "vio_cpu_ms_per_frame": vio_cpu_ms,
          "vio_core_pct_at_10hz": vio_cpu_ms * CAMERA_HZ / 10.0,
          "vo_frame_ms_mean": vo_ms, "vo_cpu_ms_per_frame": vo_cpu_ms,
          "vo_tracking_losses": vo.losses,
-         **vio.as_dict("vio_"), **base.as_dict("vo_")}
-    fig = {"gt": a["gt_pos"], "vio_t": vt, "vio": vp,
-           "vio_err": np.linalg.norm(vp - np.stack(
-               [np.interp(vt, a["gt_t"], a["gt_pos"][:, k]) for k in range(3)], axis=1), axis=1),
-           "vo_sim3": aligned_positions(ot, op, oq, a["gt_t"], cam_c, cam_q, correct_scale=True)}
+         **vio, **base.as_dict("vo_")}
+    if scn.blackout:
+        m.update({f"blackout_{k}": v for k, v in _blackout_metrics(a, calib).items()})
+    fig.update({"gt": a["gt_pos"],
+                "vo_sim3": aligned_positions(ot, op, oq, a["gt_t"], cam_c, cam_q,
+                                             correct_scale=True)})
     return m, fig
 
 
@@ -172,8 +213,9 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
         f"veg bench vio: survey flights recorded in SITL, {w}x{h} @ {CAMERA_HZ:.0f} Hz + "
         f"100 Hz IMU (first {FLIGHT_S:.0f} s); VIO vs vision-only VO on the same front end",
         ["scenario", "path", "VIO ATE SE3 / max", "VIO Sim3 / scale err", "VIO RPE 1 m",
-         "VO Sim3", "VO RPE 1 m", "resets / VO losses", "ms/frame VIO (VO)",
+         "VO Sim3", "VO RPE 1 m", "resets / relocs / VO losses", "ms/frame VIO (VO)",
          "core @10 Hz"], rows)
+    _blackout_table(scenarios, metrics)
     print_table("paper (ORB-SLAM3 mono-inertial on a Pi 4; Tables 5 and 10)",
                 ["metric", "paper", "Veg (this machine)"],
                 [["rate", PAPER["rate"], f"{1000.0 / metrics['mean_vio_frame_ms_mean']:.0f} Hz "
@@ -182,7 +224,9 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
                      f"{s.name} {metrics[f'{s.name}_vio_core_pct_at_10hz']:.0f} %"
                      for s in scenarios) + " of one core here"],
                  ["memory", PAPER["memory"], f"{metrics['peak_rss_growth_mb']:.0f} MB growth"],
-                 ["relocalizations", PAPER["relocalizations"], "not built (resets counted)"],
+                 ["relocalizations", PAPER["relocalizations"], ", ".join(
+                     f"{s.name} {metrics[f'{s.name}_vio_relocalisations']:.0f}"
+                     for s in scenarios) + " per flight"],
                  ["accuracy", PAPER["accuracy"], f"ATE SE3 mean "
                                                  f"{metrics['mean_vio_ate_se3_rmse_m']:.3f} m"]])
     if loop is not None:
@@ -190,6 +234,22 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
     path = write_result("vio", metrics, seed)
     print_provenance(seed, path)
     return metrics
+
+
+def _blackout_table(scenarios, metrics: dict[str, float]) -> None:
+    rows = []
+    for scn in (s for s in scenarios if s.blackout):
+        for tag, label in (("reloc", "with relocalisation"), ("noreloc", "without")):
+            k = f"{scn.name}_blackout_{tag}_"
+            rows.append([scn.name, label, f"{metrics[k + 'vio_ate_se3_rmse_m']:.3f} m",
+                         f"{metrics[k + 'err_after_mean_m']:.3f} m",
+                         f"{metrics[k + 'err_end_m']:.3f} m",
+                         f"{metrics[k + 'relocalisations']:.0f} / {metrics[k + 'resets']:.0f}"])
+    if rows:
+        print_table(f"camera black {BLACKOUT_S[0]:g}-{BLACKOUT_S[1]:g} s into each flight "
+                    "(same recordings): VIO with and without relocalisation",
+                    ["scenario", "VIO", "ATE SE3", "error after, mean", "error at end",
+                     "relocs / resets"], rows)
 
 
 def _loop_table(loop, w: int, h: int) -> None:
@@ -255,7 +315,8 @@ def _row(scn: Scenario, m: dict[str, float]) -> list[str]:
             f"{m['vio_rpe_trans_rmse_m']:.3f} m",
             f"{m['vo_ate_sim3_rmse_m']:.3f} m",
             f"{m['vo_rpe_trans_rmse_m']:.3f} m",
-            f"{m['vio_resets']:.0f} / {m['vo_tracking_losses']:.0f}",
+            f"{m['vio_resets']:.0f} / {m['vio_relocalisations']:.0f} / "
+            f"{m['vo_tracking_losses']:.0f}",
             f"{m['vio_frame_ms_mean']:.0f} ({m['vo_frame_ms_mean']:.0f})",
             f"{m['vio_core_pct_at_10hz']:.0f} %"]
 

@@ -64,6 +64,9 @@ class VioConfig:
     min_ray_angle_deg: float = 1.5  # triangulation baseline: rays this far apart at least
     zupt_parallax_px: float = 0.5  # image still and ...
     zupt_gyro_rad_s: float = 0.05  # ... rates this small since the last keyframe: at rest
+    zupt_min_tracks: int = 20  # "image still" needs tracks to be evidence: a black frame
+    # has no parallax because it has no tracks, and a ZUPT on one pinned a vehicle flying at
+    # 0.8 m/s to zero velocity (a 0.5 s blackout ended in a 70 m error)
     landmark_prior_m: float = 5.0  # weak prior at the triangulated point: keeps a landmark
     # whose poses left the window well-posed (no indeterminate system), barely biases it
     # static initialisation: the last rest_window IMU samples must be still
@@ -264,7 +267,8 @@ class VioBackend:
         vals.insert(V(k), pred.velocity())
         vals.insert(B(k), self._bias)
         stamps = {X(k): tf.t_s, V(k): tf.t_s, B(k): tf.t_s}
-        if tf.parallax_px < c.zupt_parallax_px and self._max_rate < c.zupt_gyro_rad_s:
+        if (tf.parallax_px < c.zupt_parallax_px and self._max_rate < c.zupt_gyro_rad_s
+                and tf.n_tracked >= c.zupt_min_tracks):
             # zero-velocity update: on the ground (or holding still) the image does not move
             # and the gyro reads its bias; without it the IMU alone drifts while no landmark
             # can be triangulated (no baseline), and the takeoff starts from a wrong state
@@ -358,6 +362,92 @@ class VioBackend:
         self._pim.resetIntegrationAndSetBias(bias)
         self._t_kf = t_s
 
+    def relocalise(self, tf: TrackedFrame, r_world_body: np.ndarray, pos_ned_m: np.ndarray,
+                   seeds=(), pose_sigma: tuple[float, float] = (0.05, 0.3),
+                   seed_sigma_m: float = 0.1) -> VioState:
+        """Start a new estimator at a pose found by relocalisation (a new reset_counter),
+        for the keyframe ``tf`` just added; ``seeds`` (track id, pixel, world point) are map
+        points seen again: they become landmarks at once, with a prior of ``seed_sigma_m``
+        at their stored position, so the new window starts anchored to the old map.
+        ``pose_sigma``: rotation [rad], position [m] of the pose prior (loose: a PnP pose
+        from distant points is off by decimetres; the seeds refine it). Returns the state
+        that replaces the one emitted for ``tf``."""
+        self.reset_counter += 1
+        pose = gtsam.Pose3(gtsam.Rot3(np.asarray(r_world_body, float)),
+                           np.asarray(pos_ned_m, float))
+        # the velocity is the IMU's (relocalisation gives none), loosely held: the IMU that
+        # drifted this far got its velocity wrong too; the seeded landmarks in the frames
+        # that follow give it again
+        vel, bias = self._state.velocity(), self._bias
+        self._new_smoother()
+        self._tracks.clear()
+        self._k += 1
+        k = self._k
+        g = gtsam.NonlinearFactorGraph()
+        g.add(gtsam.PriorFactorPose3(X(k), pose, gtsam.noiseModel.Diagonal.Sigmas(np.array(
+            [pose_sigma[0]] * 3 + [pose_sigma[1]] * 3))))
+        g.add(gtsam.PriorFactorVector(V(k), vel, gtsam.noiseModel.Isotropic.Sigma(3, 1.0)))
+        g.add(gtsam.PriorFactorConstantBias(B(k), bias, gtsam.noiseModel.Isotropic.Sigma(6, 0.05)))
+        v = gtsam.Values()
+        v.insert(X(k), pose)
+        v.insert(V(k), vel)
+        v.insert(B(k), bias)
+        stamps = {X(k): tf.t_s, V(k): tf.t_s, B(k): tf.t_s}
+        for tid, px, pt in seeds:
+            key = L(self._next_landmark)
+            self._next_landmark += 1
+            if tid >= 0:  # a track: observed again in the keyframes that follow
+                self._tracks[int(tid)] = _Track([(k, np.asarray(px, float))], key)
+            v.insert(key, np.asarray(pt, float))
+            g.add(gtsam.PriorFactorPoint3(key, np.asarray(pt, float),
+                                          gtsam.noiseModel.Isotropic.Sigma(3, seed_sigma_m)))
+            g.add(gtsam.GenericProjectionFactorCal3_S2(
+                gtsam.Point2(*px), self.pix_noise, X(k), key, self.K, self.body_P_cam))
+            stamps[key] = tf.t_s
+        self._update(g, v, stamps)
+        self._state = gtsam.NavState(self.estimate.atPose3(X(k)), self.estimate.atVector(V(k)))
+        self._pim.resetIntegrationAndSetBias(bias)
+        self._t_kf = tf.t_s
+        self._reset_t = -np.inf  # found, not lost
+        if self.states and self.states[-1].t_s == tf.t_s:
+            self.states.pop()
+        return self._emit(tf, True)
+
+    def attach_map(self, tf: TrackedFrame, seeds, seed_sigma_m: float = 0.1) -> VioState:
+        """Map points seen again in the keyframe ``tf`` just added: each seed (track id or -1,
+        pixel, stored world point) becomes a landmark with a prior of ``seed_sigma_m`` at its
+        stored position and a projection factor on this keyframe; a seed that is a track
+        goes on being observed in the keyframes that follow. The smoother weighs them
+        against the IMU: the estimate moves back onto the map as far as they support it
+        (no reset). Returns the state that replaces the one emitted for ``tf``."""
+        k = self._k
+        g = gtsam.NonlinearFactorGraph()
+        v = gtsam.Values()
+        stamps = {}
+        for tid, px, pt in seeds:
+            tr = self._tracks.get(int(tid)) if tid >= 0 else None
+            if tr is not None and tr.key is not None:
+                continue  # already a landmark of this window
+            key = L(self._next_landmark)
+            self._next_landmark += 1
+            if tr is not None:
+                tr.key = key
+            v.insert(key, np.asarray(pt, float))
+            g.add(gtsam.PriorFactorPoint3(key, np.asarray(pt, float),
+                                          gtsam.noiseModel.Isotropic.Sigma(3, seed_sigma_m)))
+            g.add(gtsam.GenericProjectionFactorCal3_S2(
+                gtsam.Point2(*px), self.pix_noise, X(k), key, self.K, self.body_P_cam))
+            stamps[key] = tf.t_s
+        if stamps:
+            self._update(g, v, stamps)
+            self._state = gtsam.NavState(self.estimate.atPose3(X(k)),
+                                         self.estimate.atVector(V(k)))
+            self._bias = self.estimate.atConstantBias(B(k))
+            self._pim.resetIntegrationAndSetBias(self._bias)
+        if self.states and self.states[-1].t_s == tf.t_s:
+            self.states.pop()
+        return self._emit(tf, True)
+
     def landmarks(self, ids=None, min_obs: int = 1) -> np.ndarray:
         """(k, 3) world positions of the estimated landmarks (those of ``ids`` if given,
         seen in at least ``min_obs`` keyframes)."""
@@ -379,7 +469,9 @@ class VioBackend:
         nav = nav or self._state
         pose = nav.pose()
         q = pose.rotation().toQuaternion()
-        n_lm = sum(1 for t in self._tracks.values() if t.key is not None)
+        # landmarks in this frame: none when the frame has no tracks (black or frozen), even
+        # if the last keyframe had them
+        n_lm = sum(1 for t in self._tracks.values() if t.key is not None) if len(tf.ids) else 0
         if t_s - self._reset_t < LOST_AFTER_RESET_S:
             tracking = "lost"
         elif self._next_landmark == 0:

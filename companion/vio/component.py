@@ -16,9 +16,11 @@ Sans-I/O like every component (``step(now_s, inbox) -> outbox``). What it does e
   seen in SITL take-offs), so that the FC's gate (variance > 0.25 m^2 refused, then its
   vision-lost failsafe) acts on a long IMU-only stretch. Nothing is sent while "lost": no
   stale or wrong estimate reaches the FC as fresh.
-* Health: a STATUSTEXT when the tracking state changes, and counters (``health()``).
+* Health: a STATUSTEXT when the tracking state changes and when VIO relocalises, and
+  counters (``health()``).
 
-Two processors run the estimator (front end + back end, companion.vio.frontend/backend):
+Two processors run the estimator (front end, back end and relocalisation,
+companion.vio.estimator):
 :class:`InlineVio` in the caller's thread (SITL in lockstep, where the simulation waits for
 it, and tests) and :class:`WorkerVio` in a process of its own (the vehicle: a slow frame
 never delays the router; at most one frame in flight, newer frames dropped and counted while
@@ -27,24 +29,22 @@ it is busy, IMU samples batched with the next frame).
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from companion.link import dialect
 from companion.runtime.worker import NOTHING, OneJobWorker
-from companion.vio.sources import Frame, to_grey
+from companion.vio.estimator import VioEstimator, VioOutput
+from companion.vio.sources import Frame
+
+__all__ = ["InlineVio", "VioComponent", "VioOutput", "VioOutputSettings", "WorkerVio"]
 
 MAV_SEVERITY_WARNING = 4
 MAV_SEVERITY_NOTICE = 5
 MAV_SEVERITY_INFO = 6
-MAP_MIN_OBS = 5  # landmarks seen in this many keyframes go to the map: the rest are too
-# poorly triangulated and would put walls in the corridors
-
-
 @dataclass(frozen=True)
 class VioOutputSettings:
     """How estimates are reported to the FC."""
@@ -54,61 +54,14 @@ class VioOutputSettings:
     degraded_growth_m_s: float = 0.1  # added to sigma per second "degraded"
 
 
-@dataclass
-class VioOutput:
-    """One estimate and what came with it."""
-
-    state: Any  # companion.vio.backend.VioState (FC time)
-    latency_s: float  # front + back end time for its frame
-    map_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # new, world NED
-    camera_ned: np.ndarray | None = None  # camera centre at a keyframe (rays for the map)
-
-
-class _Estimator:
-    """Front end + back end on one thread; frames and IMU in FC time."""
-
-    def __init__(self, calib, config=None, origin_ned=(0.0, 0.0, 0.0),
-                 origin_yaw_rad: float = 0.0, map_points: bool = False) -> None:
-        from companion.vio.backend import VioBackend
-        from companion.vio.frontend import FeatureTracker
-        from companion.vio.offline import tracker_config_for
-
-        self.calib = calib
-        self.backend = VioBackend(calib, config, origin_ned=tuple(origin_ned),
-                                  origin_yaw_rad=origin_yaw_rad)
-        self.tracker = FeatureTracker(calib, tracker_config_for(calib.width))
-        self.map_points = map_points
-        self._mapped: set[int] = set()  # landmarks already handed to the map (once each)
-
-    def add_imu(self, t_s: float, gyro, accel) -> None:
-        self.backend.add_imu(t_s, gyro, accel)
-
-    def frame(self, frame: Frame) -> VioOutput | None:
-        from scipy.spatial.transform import Rotation
-
-        t0 = time.perf_counter()
-        tf = self.tracker.process(Frame(frame.seq, frame.t_s, to_grey(frame.image)))
-        state = self.backend.add_frame(tf)
-        latency = time.perf_counter() - t0
-        if state is None:
-            return None
-        out = VioOutput(state, latency)
-        if self.map_points and tf.keyframe and state.tracking != "lost":
-            new_ids = set(tf.ids.tolist()) - self._mapped
-            pts, ids = self.backend.landmarks_with_ids(new_ids, min_obs=MAP_MIN_OBS)
-            self._mapped |= set(ids)
-            out.map_points = pts
-            r_wb = Rotation.from_quat(state.q, scalar_first=True)
-            out.camera_ned = state.pos + r_wb.apply(self.calib.t_body_cam)
-        return out
-
-
 class InlineVio:
     """The estimator in the caller's thread: :meth:`submit` processes the frame at once."""
 
     def __init__(self, calib, config=None, origin_ned=(0.0, 0.0, 0.0),
-                 origin_yaw_rad: float = 0.0, map_points: bool = False) -> None:
-        self._est = _Estimator(calib, config, origin_ned, origin_yaw_rad, map_points)
+                 origin_yaw_rad: float = 0.0, map_points: bool = False,
+                 relocalise: bool = True) -> None:
+        self._est = VioEstimator(calib, config, origin_ned, origin_yaw_rad, map_points,
+                                 relocalise)
         self._done: list[VioOutput] = []
         self.dropped = 0
         self.alive = True
@@ -117,6 +70,11 @@ class InlineVio:
     def backend(self):
         """The back end (for its states and landmarks)."""
         return self._est.backend
+
+    @property
+    def estimator(self) -> VioEstimator:
+        """The estimator (for its relocalisation events)."""
+        return self._est
 
     def add_imu(self, t_s: float, gyro, accel) -> None:
         """One IMU sample (FC time)."""
@@ -141,7 +99,7 @@ class InlineVio:
 def _worker_main(conn, calib_dict: dict, origin_ned, origin_yaw_rad: float) -> None:
     from companion.vio.calibration import CameraCalibration
 
-    est = _Estimator(CameraCalibration.model_validate(calib_dict), None, origin_ned,
+    est = VioEstimator(CameraCalibration.model_validate(calib_dict), None, origin_ned,
                      origin_yaw_rad)
     while True:
         job = conn.recv()
@@ -206,6 +164,7 @@ class VioComponent:
         self.unsynced = 0  # frames dropped: no TIMESYNC yet
         self.sent = 0
         self.withheld = 0  # estimates not sent: tracking lost
+        self.relocalisations = 0  # places recognised in the keyframe database
         self.latency_s = 0.0
         self._degraded_since: float | None = None
         self._worker_lost = False
@@ -236,6 +195,13 @@ class VioComponent:
             out.append(self._mav.MAVLink_statustext_message(sev, text.encode()[:50]))
             self.tracking = st.tracking
         self.latency_s = o.latency_s
+        if o.relocalised is not None:
+            e = o.relocalised
+            self.relocalisations += 1
+            text = (f"VIO: relocalised{' (reset)' if e.applied else ''}, {e.jump_m:.2f} m, "
+                    f"{e.inliers} pts")
+            out.append(self._mav.MAVLink_statustext_message(MAV_SEVERITY_INFO,
+                                                            text.encode()[:50]))
         if self.on_output is not None:
             self.on_output(o)
         if st.tracking == "lost":
@@ -282,6 +248,7 @@ class VioComponent:
         """Tracking state and counters."""
         return {"tracking": self.tracking, "frames": self.frames, "unsynced": self.unsynced,
                 "sent": self.sent, "withheld": self.withheld,
+                "relocalisations": self.relocalisations,
                 "dropped": self.processor.dropped,
                 "latency_ms": round(self.latency_s * 1e3, 1)}
 

@@ -17,7 +17,8 @@ Per frame (OpenCV throughout):
    keyframe exceeds ``kf_parallax_px``, when fewer than ``kf_tracked_ratio`` of the
    keyframe's tracks survive, or after ``kf_max_interval_s``.
 
-Track ids are stable across frames; a lost track's id is never reused.
+A frame identical to the previous one (a frozen camera) gives no tracks and leaves the
+tracker as it was. Track ids are stable across frames; a lost track's id is never reused.
 """
 
 from __future__ import annotations
@@ -129,6 +130,14 @@ class FeatureTracker:
         t0 = time.perf_counter()
         img = frame.image
         cfg = self.cfg
+        if self._prev_img is not None and np.array_equal(img, self._prev_img):
+            # a frozen camera (the driver hands the same buffer again): a real sensor's noise
+            # makes two exposures differ. No observation in it, and the tracks wait for the
+            # next new image.
+            z = np.zeros((0, 2))
+            return TrackedFrame(frame.seq, frame.t_s, np.zeros(0, dtype=np.int64), z, z,
+                                np.zeros(0, dtype=np.int64), False, 0, 0, 0, 0, 0, 0.0,
+                                time.perf_counter() - t0, {"frozen": True})
         n_lost = n_fb = n_epi = 0
         if self._prev_img is not None and len(self._px):
             p0 = self._px.reshape(-1, 1, 2)

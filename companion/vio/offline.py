@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from companion.vio.backend import VioBackend, VioConfig, VioState
+from companion.vio.backend import VioConfig, VioState
 from companion.vio.calibration import CameraCalibration
-from companion.vio.frontend import FeatureTracker, TrackerConfig
+from companion.vio.frontend import TrackerConfig
 from companion.vio.sources import Frame
 
 
@@ -30,33 +30,39 @@ class VioRun:
     final_error_m: float
     path_gt_m: float  # over the keyframes
     path_vio_m: float
-    resets: int
+    resets: int  # reset_counter at the end: failed updates and relocalisations
     frame_latency_ms_mean: float  # front end + back end, per frame, on this machine
     frame_latency_ms_p95: float
     keyframes: int
+    relocalisations: int = 0  # resets to a pose found in the keyframe database
+    reloc_events: list = field(default_factory=list)  # companion.vio.estimator.RelocEvent
+    reloc_ms: float = 0.0  # total time in the database (inserts and queries)
 
 
-def run_vio(rec: dict, calib: CameraCalibration, config: VioConfig | None = None) -> VioRun:
-    """Feed IMU and frames in time order; compare positions with the ground truth.
+def run_vio(rec: dict, calib: CameraCalibration, config: VioConfig | None = None,
+            relocalise: bool = True) -> VioRun:
+    """Feed IMU and frames in time order to the estimator (companion.vio.estimator, as the
+    companion runs it); compare positions with the ground truth.
 
     VIO is given the start pose (position and heading), as on the vehicle, which knows its
     home point: its world is then the ground truth's.
     """
+    from companion.vio.estimator import VioEstimator
     from sitl.rigid_body import quat_to_euler
 
-    tracker = FeatureTracker(calib, tracker_config_for(calib.width))
     yaw0 = float(quat_to_euler(rec["gt_q"][0])[2])
-    vio = VioBackend(calib, config, origin_ned=tuple(map(float, rec["gt_pos"][0])),
-                     origin_yaw_rad=yaw0)
+    est = VioEstimator(calib, config, origin_ned=tuple(map(float, rec["gt_pos"][0])),
+                       origin_yaw_rad=yaw0, relocalise=relocalise)
     imu_t, gyro, acc = rec["imu_t"], rec["imu_gyro"], rec["imu_accel"]
     j, lat = 0, []
     for i, (t, img) in enumerate(zip(rec["frames_t"], rec["frames"], strict=True)):
         while j < len(imu_t) and imu_t[j] <= t:
-            vio.add_imu(float(imu_t[j]), gyro[j], acc[j])
+            est.add_imu(float(imu_t[j]), gyro[j], acc[j])
             j += 1
         t0 = time.perf_counter()
-        vio.add_frame(tracker.process(Frame(i, float(t), img)))
+        est.frame(Frame(i, float(t), img))
         lat.append((time.perf_counter() - t0) * 1e3)
+    vio = est.backend
     st = vio.states
     t = np.array([s.t_s for s in st])
     p = np.array([s.pos for s in st])
@@ -69,4 +75,5 @@ def run_vio(rec: dict, calib: CameraCalibration, config: VioConfig | None = None
     kf = np.array([s.keyframe for s in st])
     return VioRun(st, float(np.sqrt(np.mean(err ** 2))), float(err.max()), float(err[-1]),
                   length(gt[kf]), length(p[kf]), vio.reset_counter, float(np.mean(lat)),
-                  float(np.percentile(lat, 95)), sum(s.keyframe for s in st))
+                  float(np.percentile(lat, 95)), sum(s.keyframe for s in st),
+                  est.relocalisations, list(est.reloc_events), est.reloc_ms)

@@ -127,6 +127,23 @@ def test_degraded_tracking_grows_the_covariance_and_lost_sends_nothing():
     assert m.covariance[0] == pytest.approx(s.sigma_ok_m ** 2) and m.reset_counter == 1
 
 
+def test_a_relocalisation_is_reported_and_counted():
+    from companion.vio.estimator import RelocEvent
+
+    comp, proc, _ = _component([])
+    proc.pending = [VioOutput(State(2.0, "ok"), 0.01)]
+    comp.step(2.0, [])
+    event = RelocEvent(2.1, jump_m=1.37, inliers=31, keyframe_t_s=1.0, applied=True,
+                       residual_m=0.05)
+    proc.pending = [VioOutput(State(2.1, "ok", reset_counter=1), 0.01, relocalised=event)]
+    out = comp.step(2.1, [])
+    texts = [m.text for m in out if m.get_type() == "STATUSTEXT"]
+    assert texts == ["VIO: relocalised (reset), 1.37 m, 31 pts"]
+    vpe = next(m for m in out if m.get_type() == "VISION_POSITION_ESTIMATE")
+    assert vpe.reset_counter == 1  # the FC takes the jump whole
+    assert comp.health()["relocalisations"] == 1
+
+
 def test_a_dead_processor_is_reported_once():
     comp, proc, _ = _component([])
     proc.alive = False

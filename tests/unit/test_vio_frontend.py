@@ -109,12 +109,30 @@ def test_an_independently_moving_patch_is_rejected_by_the_epipolar_check(texture
 def test_keyframes_on_parallax_and_on_time(texture):
     tr = FeatureTracker(_calib())
     still = _view(texture, np.eye(3), np.zeros(3))
-    kfs = [tr.process(Frame(k, k * 0.1, still)).keyframe for k in range(25)]
+    rng = np.random.default_rng(0)
+
+    def exposure():  # a still camera: the same view, new sensor noise each frame
+        return np.clip(still + rng.normal(0.0, 2.0, still.shape), 0, 255).astype(np.uint8)
+
+    kfs = [tr.process(Frame(k, k * 0.1, exposure())).keyframe for k in range(25)]
     assert kfs[0] and sum(kfs) == 3  # at 0, 1.1 and 2.2 s: the time rule only
     tr = FeatureTracker(_calib())
     moving = [tr.process(Frame(k, k * 0.1, _view(texture, r, t))).keyframe
               for k, (r, t) in enumerate(_poses(10, step_m=0.05))]
     assert 2 <= sum(moving) <= 6  # ~8 px per frame: a keyframe every few frames
+
+
+def test_a_frozen_frame_gives_no_tracks_and_tracking_resumes_after_it(texture):
+    tr = FeatureTracker(_calib())
+    views = [_view(texture, r, t) for r, t in _poses(3)]
+    first = tr.process(Frame(0, 0.0, views[0]))
+    second = tr.process(Frame(1, 0.1, views[1]))
+    frozen = tr.process(Frame(2, 0.2, views[1].copy()))  # the same buffer again
+    assert len(frozen.ids) == 0 and not frozen.keyframe and frozen.stats["frozen"]
+    after = tr.process(Frame(3, 0.3, views[2]))
+    assert len(first.ids) > 50
+    # the tracks of the last real frame go on: most ids survive the frozen one
+    assert len(np.intersect1d(after.ids, second.ids)) > 0.8 * len(second.ids)
 
 
 def test_calibration_file_round_trip_and_errors(tmp_path):

@@ -1,5 +1,6 @@
 """VIO health: init until a landmark exists, lost for a second after a failed update (with
-a new reset_counter), and the estimate held by the zero-velocity update at rest."""
+a new reset_counter), and the estimate held by the zero-velocity update at rest (only with
+tracks to show the rest: a black frame is no evidence)."""
 
 from __future__ import annotations
 
@@ -10,10 +11,11 @@ from companion.vio.calibration import sitl_calibration
 from companion.vio.frontend import TrackedFrame
 
 
-def _frame(t: float, keyframe: bool = True) -> TrackedFrame:
+def _frame(t: float, keyframe: bool = True, n_tracked: int = 0) -> TrackedFrame:
+    """A frame without landmarks; ``n_tracked`` tracks carried over, none moving."""
     z = np.zeros((0, 2))
     return TrackedFrame(0, t, np.zeros(0, dtype=np.int64), z, z, np.zeros(0, dtype=np.int64),
-                        keyframe, 0, 0, 0, 0, 0, 0.0, 0.0)
+                        keyframe, n_tracked, 0, 0, 0, 0, 0.0, 0.0)
 
 
 def _at_rest(vio: VioBackend, t0: float, t1: float) -> None:
@@ -26,8 +28,11 @@ def test_health_states_and_reset_counter(monkeypatch):
     _at_rest(vio, 0.0, 0.6)
     s = vio.add_frame(_frame(0.6))
     assert s.tracking == "init" and s.reset_counter == 0
-    _at_rest(vio, 0.6, 1.6)
-    s = vio.add_frame(_frame(1.6))  # still, no features: ZUPT keeps it where it was
+    _at_rest(vio, 0.6, 1.1)
+    vio.add_frame(_frame(1.1))  # no tracks (a black frame): no evidence of rest, no ZUPT
+    assert vio.zupts == 0
+    _at_rest(vio, 1.1, 1.6)
+    s = vio.add_frame(_frame(1.6, n_tracked=50))  # tracks that do not move: ZUPT holds it
     assert np.linalg.norm(s.pos) < 1e-3 and np.linalg.norm(s.vel) < 1e-2 and vio.zupts == 1
 
     def fail(tf):

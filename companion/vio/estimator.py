@@ -1,0 +1,184 @@
+"""The VIO estimator: front end, back end and relocalisation on one thread, frames and IMU
+samples in (FC time), one output per frame out.
+
+Relocalisation (companion.vio.relocalisation) is driven here. While tracking is "ok", every
+keyframe goes into the keyframe database with the landmarks it sees (those seen in at least
+``DB_MIN_OBS`` keyframes: refined enough to be a map). When tracking turns "degraded" or
+"lost" the estimate is suspect: the IMU carried it and it drifted. From then on each keyframe
+queries the database, until a place is recognised or tracking has been "ok" again for
+``SUSPECT_AFTER_OK_S`` (the new landmarks are then triangulated from the drifted poses: the
+estimate is consistent again, only offset, and a later match would still move it). When a
+place is recognised, its map points seen again go into the smoother as landmarks with priors
+at their stored positions (``VioBackend.attach_map``): weighed against the IMU, they pull the
+estimate back onto the map as far as they support it (after a failed update, "lost", the
+back end has already restarted from its last good state with a new reset_counter: the map
+points anchor the new window to the old map). A PnP pose from a few distant points is
+itself off by decimetres (0.2-0.4 m in the hall, measured against the truth), so taking it
+whole would often make a good IMU estimate worse. Only when the estimate is
+``RELOC_RESET_M`` or more from the pose found (it drifted beyond what fusing could pull
+back in one step), with ``RESET_MIN_INLIERS`` points behind the pose, does the back end
+restart at the pose found, with a new reset_counter
+(the FC takes the position whole, DESIGN.md section 4) and the matched map points as
+landmarks.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from companion.vio.sources import Frame, to_grey
+
+MAP_MIN_OBS = 5  # landmarks seen in this many keyframes go to the map: the rest are too
+# poorly triangulated and would put walls in the corridors
+DB_MIN_OBS = 3  # landmarks seen in this many keyframes go to the relocalisation database
+SUSPECT_AFTER_OK_S = 3.0  # an estimate stays suspect this long after tracking is ok again
+RELOC_RESET_M = 1.0  # a pose found this far from the estimate resets it (nearer: fused)
+RESET_MIN_INLIERS = 30  # ... if this many points support it: a reset to a false match is
+# the one thing relocalisation must not do (fused, a false match is outweighed by the IMU)
+
+
+@dataclass
+class RelocEvent:
+    """One relocalisation attempt that found a place."""
+
+    t_s: float
+    jump_m: float  # from the estimate to the pose found
+    inliers: int
+    keyframe_t_s: float  # when the place was seen before
+    applied: bool  # the estimate was reset to it (else its map points were fused)
+    residual_m: float  # from the pose found to the estimate after the reset or fusion
+
+
+@dataclass
+class VioOutput:
+    """One estimate and what came with it."""
+
+    state: Any  # companion.vio.backend.VioState (FC time)
+    latency_s: float  # front + back end time for its frame
+    map_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # new, world NED
+    camera_ned: np.ndarray | None = None  # camera centre at a keyframe (rays for the map)
+    relocalised: RelocEvent | None = None  # a place recognised in this frame
+
+
+class VioEstimator:
+    """Front end + back end (+ relocalisation) on one thread; frames and IMU in FC time.
+
+    Parameters
+    ----------
+    calib
+        Camera calibration.
+    config
+        Back-end settings (companion.vio.backend.VioConfig).
+    origin_ned, origin_yaw_rad
+        Where the vehicle starts (home) and its heading.
+    map_points
+        Hand new well-observed landmarks out with each keyframe (for the map).
+    relocalise
+        Keep a keyframe database and relocalise against it (see the module notes).
+    """
+
+    def __init__(self, calib, config=None, origin_ned=(0.0, 0.0, 0.0),
+                 origin_yaw_rad: float = 0.0, map_points: bool = False,
+                 relocalise: bool = True) -> None:
+        from companion.vio.backend import VioBackend
+        from companion.vio.frontend import FeatureTracker
+        from companion.vio.offline import tracker_config_for
+        from companion.vio.relocalisation import KeyframeDatabase
+
+        self.calib = calib
+        self.backend = VioBackend(calib, config, origin_ned=tuple(origin_ned),
+                                  origin_yaw_rad=origin_yaw_rad)
+        self.tracker = FeatureTracker(calib, tracker_config_for(calib.width))
+        self.database = KeyframeDatabase(calib) if relocalise else None
+        self.map_points = map_points
+        self._mapped: set[int] = set()  # landmarks already handed to the map (once each)
+        self._keyframes = 0
+        self._suspect_since: float | None = None
+        self._ok_since: float | None = None
+        self.reloc_events: list[RelocEvent] = []
+        self.reloc_queries = 0
+        self.reloc_ms = 0.0  # total time in database queries and inserts
+
+    @property
+    def relocalisations(self) -> int:
+        """Places recognised and used (fused or reset to)."""
+        return len(self.reloc_events)
+
+    @property
+    def reloc_resets(self) -> int:
+        """Restarts at a pose found in the database (each a new reset_counter)."""
+        return sum(1 for e in self.reloc_events if e.applied)
+
+    def add_imu(self, t_s: float, gyro, accel) -> None:
+        """One IMU sample (FC time)."""
+        self.backend.add_imu(t_s, gyro, accel)
+
+    def frame(self, frame: Frame) -> VioOutput | None:
+        """Process one frame (FC time); None before VIO has started."""
+        from scipy.spatial.transform import Rotation
+
+        t0 = time.perf_counter()
+        grey = to_grey(frame.image)
+        tf = self.tracker.process(Frame(frame.seq, frame.t_s, grey))
+        state = self.backend.add_frame(tf)
+        if state is None:
+            return None
+        event = None
+        if tf.keyframe:
+            self._keyframes += 1
+            if self.database is not None:
+                state, event = self._relocalisation(tf, grey, state)
+        out = VioOutput(state, time.perf_counter() - t0, relocalised=event)
+        if self.map_points and tf.keyframe and state.tracking != "lost":
+            new_ids = set(tf.ids.tolist()) - self._mapped
+            pts, ids = self.backend.landmarks_with_ids(new_ids, min_obs=MAP_MIN_OBS)
+            self._mapped |= set(ids)
+            out.map_points = pts
+            r_wb = Rotation.from_quat(state.q, scalar_first=True)
+            out.camera_ned = state.pos + r_wb.apply(self.calib.t_body_cam)
+        return out
+
+    def _relocalisation(self, tf, grey: np.ndarray, state) -> tuple[Any, RelocEvent | None]:
+        """Database insert or query for a keyframe (see the module notes)."""
+        from scipy.spatial.transform import Rotation
+
+        t0 = time.perf_counter()
+        t_s = tf.t_s
+        if state.tracking in ("degraded", "lost"):
+            if self._suspect_since is None:
+                self._suspect_since = t_s
+            self._ok_since = None
+        elif state.tracking == "ok" and self._suspect_since is not None:
+            self._ok_since = t_s if self._ok_since is None else self._ok_since
+            if t_s - self._ok_since > SUSPECT_AFTER_OK_S:
+                self._suspect_since = self._ok_since = None  # carry on from here
+        event = None
+        if self._suspect_since is not None:
+            if len(self.database):
+                self.reloc_queries += 1
+                r_wb = Rotation.from_quat(state.q, scalar_first=True).as_matrix()
+                found = self.database.query(grey, tf.px, tf.ids, r_wb)
+                if found is not None:
+                    jump = float(np.linalg.norm(found.pos_ned_m - state.pos))
+                    applied = jump > RELOC_RESET_M and found.inliers >= RESET_MIN_INLIERS
+                    if applied:  # the estimate is not worth keeping: start again there
+                        state = self.backend.relocalise(tf, found.r_world_body, found.pos_ned_m,
+                                                        found.seeds)
+                    else:  # the map points weighed against the IMU in the smoother
+                        state = self.backend.attach_map(tf, found.seeds)
+                    event = RelocEvent(t_s, jump, found.inliers, found.keyframe_t_s, applied,
+                                       float(np.linalg.norm(state.pos - found.pos_ned_m)))
+                    self.reloc_events.append(event)
+                    self._suspect_since = self._ok_since = None
+        elif state.tracking == "ok":
+            pts, tids = self.backend.landmarks_with_ids(set(tf.ids.tolist()), min_obs=DB_MIN_OBS)
+            if len(tids) >= self.database.cfg.min_inliers:
+                where = {int(t): i for i, t in enumerate(tf.ids)}
+                px = tf.px[[where[t] for t in tids]]
+                self.database.add(self._keyframes, t_s, grey, px, tids, pts, state.pos)
+        self.reloc_ms += (time.perf_counter() - t0) * 1e3
+        return state, event
