@@ -25,9 +25,9 @@ tracking loss. The paper's Pi 4 figures (ORB-SLAM3 at 10 Hz, 25-30 % CPU, 220 MB
 and 10) are printed beside, not compared as if the machines were the same.
 
 Then the closed loop (issue 6 item 7, companion.vio.closed_loop): VIO instead of mocap, in
-the hall, the FC hovers 60 s (20 s with ``--quick``) and flies a 2 m square, scored on the
-ground truth. Writes results/bench/vio.json and figures results/bench/vio_<scenario>.png
-and vio_closed_loop.png.
+the hall, the FC hovers 60 s (20 s with ``--quick``), holds its point with the lens covered
+for 3 s and 5 s after, and flies a 2 m square, scored on the ground truth. Writes
+results/bench/vio.json and figures results/bench/vio_<scenario>.png and vio_closed_loop.png.
 """
 
 from __future__ import annotations
@@ -253,6 +253,8 @@ def _blackout_table(scenarios, metrics: dict[str, float]) -> None:
 
 
 def _loop_table(loop, w: int, h: int) -> None:
+    from companion.vio.closed_loop import BLACKOUT_RECOVERY_S
+
     print_table(
         f"closed loop: VIO (no mocap) -> FC, {loop.world}, {w}x{h}: hover {loop.hover_s:.0f} s, "
         f"a {loop.square_side_m:g} m square at {LOOP_SPEED_M_S} m/s, land (truth scores it)",
@@ -260,6 +262,12 @@ def _loop_table(loop, w: int, h: int) -> None:
         [["take-off excursion (IMU-led climb)", f"{loop.takeoff_excursion_m:.2f} m", "-"],
          ["hover drift max / start-to-end", f"{loop.hover_drift_max_m:.3f} / "
                                              f"{loop.hover_drift_end_m:.3f} m", "<= 0.10 m"],
+         [f"lens covered {loop.blackout_s:g} s in the hover: VIO error before / worst / "
+          f"{BLACKOUT_RECOVERY_S:g} s after", f"{loop.blackout_vio_err_before_m:.3f} / "
+                                              f"{loop.blackout_vio_err_peak_m:.3f} / "
+                                              f"{loop.blackout_vio_err_after_m:.3f} m", "-"],
+         ["  truth's drift from the hover point, relocalisations",
+          f"{loop.blackout_truth_drift_m:.3f} m, {loop.relocalisations}", "-"],
          ["square: deviation mean / max", f"{loop.square_dev_mean_m:.3f} / "
                                            f"{loop.square_dev_max_m:.3f} m", "flies it"],
          ["square: worst corner after hold", f"{loop.square_corner_err_max_m:.3f} m", "-"],

@@ -13,6 +13,11 @@ a short hold at each corner), land. Scored on the ground truth, which never reac
   ``HOVER_START_SETTLE_S``: the vehicle's own knowledge decides, no ground truth;
 * hover drift: how far the true position then wanders from where the hover began (max and
   end-to-end) while the FC holds what it believes is one point;
+* camera blackout (``blackout_s`` > 0): after the hover, the lens is covered for
+  ``blackout_s`` while the FC holds its point on what VIO's IMU prediction says, then
+  uncovered for ``BLACKOUT_RECOVERY_S``: VIO's error at its worst and at the end, how far
+  the truth wandered, the relocalisations (the hover's view is seen again: the keyframe
+  database should recognise it);
 * square: the true path's distance from the commanded square (mean and max), the error at
   each corner after its hold;
 * VIO error against the truth over the flight, resets, and where the vehicle landed.
@@ -28,6 +33,7 @@ import numpy as np
 HOVER_START_SETTLE_S = 3.0  # VIO "ok" and the FC on its point this long before the hover
 HOLD_TOLERANCE_M = 0.05  # "on its point": the FC's estimate this close to its target
 CORNER_HOLD_S = 2.0
+BLACKOUT_RECOVERY_S = 5.0  # hover after the lens is uncovered, before the square
 TARGET_HZ = 20.0
 
 
@@ -41,6 +47,12 @@ class ClosedLoopResult:
     hover_s: float
     hover_drift_max_m: float  # max distance from the hover's start (3-D)
     hover_drift_end_m: float  # start to end of the hover
+    blackout_s: float  # lens covered after the hover (0: not flown)
+    blackout_vio_err_before_m: float  # VIO vs truth as the lens is covered
+    blackout_vio_err_peak_m: float  # worst, covered and recovering
+    blackout_vio_err_after_m: float  # at the end of the recovery hover
+    blackout_truth_drift_m: float  # how far the truth wandered from the hover point
+    relocalisations: int  # over the flight
     square_side_m: float
     square_dev_mean_m: float  # true path vs the commanded square, horizontal
     square_dev_max_m: float
@@ -69,10 +81,28 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(p - (a + s * ab)))
 
 
+def _blackout(sim, vio, blackout_s: float, truth: list) -> tuple[float, float, float, float]:
+    """Cover the lens for ``blackout_s`` while the FC holds its point, uncover it for
+    ``BLACKOUT_RECOVERY_S``: VIO's error before, at its worst and after; the truth's drift."""
+    start = sim.vehicle.state.pos_m.copy()
+    n0 = len(vio.errors_m)
+    before = vio.errors_m[-1] if vio.errors_m else float("nan")
+    drift = 0.0
+    vio.camera_black = True
+    for k in range(int((blackout_s + BLACKOUT_RECOVERY_S) * 10)):
+        vio.camera_black = k < blackout_s * 10
+        sim.run(0.1)
+        truth.append(sim.vehicle.state.pos_m.copy())
+        drift = max(drift, float(np.linalg.norm(truth[-1] - start)))
+    vio.camera_black = False
+    errs = vio.errors_m[n0:] or [float("nan")]
+    return float(before), float(np.max(errs)), float(errs[-1]), drift
+
+
 def fly_hover_and_square(world: str = "hall", seed: int = 0, width: int = 320,
                          height: int = 240, hover_s: float = 60.0, side_m: float = 2.0,
                          speed_m_s: float = 0.5, alt_m: float = 1.2,
-                         workers: int = 1) -> ClosedLoopResult:
+                         workers: int = 1, blackout_s: float = 3.0) -> ClosedLoopResult:
     """Fly the VIO-in-the-loop scenario (see the module notes) and score it.
 
     Parameters
@@ -92,6 +122,8 @@ def fly_hover_and_square(world: str = "hall", seed: int = 0, width: int = 320,
         Flight altitude above the start [m].
     workers
         Render processes.
+    blackout_s
+        The lens covered this long after the hover (0: no blackout).
 
     Raises
     ------
@@ -154,6 +186,7 @@ def fly_hover_and_square(world: str = "hall", seed: int = 0, width: int = 320,
             truth.append(sim.vehicle.state.pos_m.copy())
             worst = max(worst, float(np.linalg.norm(truth[-1] - start)))
         drift_end = float(np.linalg.norm(sim.vehicle.state.pos_m - start))
+        bo = _blackout(sim, vio, blackout_s, truth) if blackout_s > 0 else (np.nan,) * 4
         # the square from where the FC believes it is; targets are world NED, which VIO's
         # world is (it starts from the home pose), so the truth is scored against them as sent
         hold = np.array(sim.fw.debug().pos, dtype=float)
@@ -187,6 +220,9 @@ def fly_hover_and_square(world: str = "hall", seed: int = 0, width: int = 320,
             world=world, takeoff_excursion_m=excursion[0],
             hover_start_after_takeoff_s=hover_start_s,
             hover_s=hover_s, hover_drift_max_m=worst, hover_drift_end_m=drift_end,
+            blackout_s=blackout_s, blackout_vio_err_before_m=bo[0],
+            blackout_vio_err_peak_m=bo[1], blackout_vio_err_after_m=bo[2],
+            blackout_truth_drift_m=bo[3], relocalisations=int(vio.relocalisations),
             square_side_m=side_m, square_dev_mean_m=float(np.mean(devs)),
             square_dev_max_m=float(np.max(devs)),
             square_corner_err_max_m=float(np.max(corner_errs)),

@@ -88,11 +88,17 @@ class SitlVio:
         self.errors_m: list[float] = []  # VIO vs truth at each output (for the record)
         self.error_times_s: list[float] = []
         self.statustexts: list[str] = []
+        self.camera_black = False  # the lens covered: black frames (a test of recovery)
 
     @property
     def vio(self):
         """The back end (states, landmarks, reset_counter)."""
         return self.processor.backend
+
+    @property
+    def relocalisations(self) -> int:
+        """Places recognised in VIO's keyframe database."""
+        return self.processor.estimator.relocalisations
 
     @property
     def sent(self) -> int:
@@ -122,7 +128,8 @@ class SitlVio:
             self.pool.request(sim.t_s, s.pos_m.copy(), np.asarray(s.q, float))
             got = self.pool.frame(30.0)
             if got is not None:
-                self._frame = Frame(self._seq, got[0], got[1])
+                img = np.zeros_like(got[1]) if self.camera_black else got[1]
+                self._frame = Frame(self._seq, got[0], img)
                 self._seq += 1
         for msg in self.component.step(sim.t_s, inbox):
             if msg.get_type() == "VISION_POSITION_ESTIMATE":

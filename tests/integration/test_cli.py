@@ -156,9 +156,16 @@ def test_bench_vio_quick_scores_vio_against_vision_only_and_closes_the_loop(tmp_
     assert m["maze_vio_ate_sim3_rmse_m"] <= m["maze_vio_ate_se3_rmse_m"] + 1e-9  # Sim3 fits more
     assert m["maze_vio_ate_sim3_rmse_m"] < m["maze_vo_ate_sim3_rmse_m"]  # what the IMU buys
     assert m["maze_vo_scale_error_pct"] is None  # no metric scale to be wrong about: null
+    # a 3 s camera blackout on the recording: VIO carries on (no divergence); there is no
+    # place seen again in a maze corridor, so no relocalisation is required here
+    for tag in ("reloc", "noreloc"):
+        assert m[f"maze_blackout_{tag}_err_after_mean_m"] < 3.0
+    assert m["maze_blackout_noreloc_relocalisations"] == 0
     # closed loop on VIO alone: it hovered, flew the square and landed
     assert m["loop_landed"] == 1 and m["loop_vio_resets"] == 0
     assert m["loop_hover_drift_max_m"] < 0.3 and m["loop_square_dev_mean_m"] < 0.3
+    # the lens covered 3 s in the hover: the hover's view is recognised when it comes back
+    assert m["loop_relocalisations"] >= 1 and m["loop_blackout_vio_err_after_m"] < 0.15
     for png in ("vio_maze.png", "vio_closed_loop.png"):
         assert (tmp_path / "bench" / png).stat().st_size > 10_000
     assert "vision-only" in r.stdout and "closed loop" in r.stdout
