@@ -197,15 +197,21 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
         print(f"figure: {out}")
     metrics["peak_rss_growth_mb"] = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
                                      - rss0) / 1024.0
-    try:
-        loop = _closed_loop(w, h, seed, hover_s=20.0 if quick else 60.0)
-    except RuntimeError as err:  # a flight that could not go on is a result too
-        loop = None
-        metrics["loop_completed"] = 0
-        print(f"closed loop: FAILED: {err}")
-    else:
-        metrics["loop_completed"] = 1
-        metrics.update(loop.as_dict("loop_"))
+    # the closed loop, then again without relocalisation (a shorter hover: the blackout
+    # after it and the square are what differ)
+    loops = {}
+    for prefix, hover_s, reloc in (("loop_", 20.0 if quick else 60.0, True),
+                                   ("loop_noreloc_", 10.0, False)):
+        try:
+            loops[prefix] = _closed_loop(w, h, seed, hover_s=hover_s, relocalise=reloc)
+        except RuntimeError as err:  # a flight that could not go on is a result too
+            loops[prefix] = None
+            metrics[prefix + "completed"] = 0
+            print(f"closed loop{'' if reloc else ' without relocalisation'}: FAILED: {err}")
+        else:
+            metrics[prefix + "completed"] = 1
+            metrics.update(loops[prefix].as_dict(prefix))
+    loop = loops["loop_"]
     for key in ("vio_ate_se3_rmse_m", "vio_ate_sim3_rmse_m", "vo_ate_sim3_rmse_m",
                 "vio_frame_ms_mean", "vio_rpe_trans_rmse_m", "vo_rpe_trans_rmse_m"):
         metrics[f"mean_{key}"] = float(np.mean([metrics[f"{s.name}_{key}"] for s in scenarios]))
@@ -230,7 +236,7 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
                  ["accuracy", PAPER["accuracy"], f"ATE SE3 mean "
                                                  f"{metrics['mean_vio_ate_se3_rmse_m']:.3f} m"]])
     if loop is not None:
-        _loop_table(loop, w, h)
+        _loop_table(loop, loops["loop_noreloc_"], w, h)
     path = write_result("vio", metrics, seed)
     print_provenance(seed, path)
     return metrics
@@ -252,31 +258,41 @@ def _blackout_table(scenarios, metrics: dict[str, float]) -> None:
                      "relocs / resets"], rows)
 
 
-def _loop_table(loop, w: int, h: int) -> None:
+def _loop_table(loop, off, w: int, h: int) -> None:
+    """The closed loop's scores; beside them, those of the flight without relocalisation."""
     from companion.vio.closed_loop import BLACKOUT_RECOVERY_S
 
+    def both(fmt):
+        return [fmt(loop), fmt(off) if off is not None else "FAILED"]
+
     print_table(
-        f"closed loop: VIO (no mocap) -> FC, {loop.world}, {w}x{h}: hover {loop.hover_s:.0f} s, "
-        f"a {loop.square_side_m:g} m square at {LOOP_SPEED_M_S} m/s, land (truth scores it)",
-        ["metric", "Veg (this run)", "target (issue 6)"],
-        [["take-off excursion (IMU-led climb)", f"{loop.takeoff_excursion_m:.2f} m", "-"],
-         ["hover drift max / start-to-end", f"{loop.hover_drift_max_m:.3f} / "
-                                             f"{loop.hover_drift_end_m:.3f} m", "<= 0.10 m"],
-         [f"lens covered {loop.blackout_s:g} s in the hover: VIO error before / worst / "
-          f"{BLACKOUT_RECOVERY_S:g} s after", f"{loop.blackout_vio_err_before_m:.3f} / "
-                                              f"{loop.blackout_vio_err_peak_m:.3f} / "
-                                              f"{loop.blackout_vio_err_after_m:.3f} m", "-"],
+        f"closed loop: VIO (no mocap) -> FC, {loop.world}, {w}x{h}: hover, the lens covered "
+        f"{loop.blackout_s:g} s, a {loop.square_side_m:g} m square at {LOOP_SPEED_M_S} m/s, "
+        "land (truth scores it)",
+        ["metric", "Veg (this run)", "without relocalisation", "target (issue 6)"],
+        [["hover", *both(lambda r: f"{r.hover_s:.0f} s"), "60 s"],
+         ["take-off excursion (IMU-led climb)",
+          *both(lambda r: f"{r.takeoff_excursion_m:.2f} m"), "-"],
+         ["hover drift max / start-to-end", *both(lambda r: f"{r.hover_drift_max_m:.3f} / "
+                                                           f"{r.hover_drift_end_m:.3f} m"),
+          "<= 0.10 m"],
+         [f"lens covered: VIO error before / worst / {BLACKOUT_RECOVERY_S:g} s after",
+          *both(lambda r: f"{r.blackout_vio_err_before_m:.3f} / {r.blackout_vio_err_peak_m:.3f}"
+                          f" / {r.blackout_vio_err_after_m:.3f} m"), "-"],
          ["  truth's drift from the hover point, relocalisations",
-          f"{loop.blackout_truth_drift_m:.3f} m, {loop.relocalisations}", "-"],
-         ["square: deviation mean / max", f"{loop.square_dev_mean_m:.3f} / "
-                                           f"{loop.square_dev_max_m:.3f} m", "flies it"],
-         ["square: worst corner after hold", f"{loop.square_corner_err_max_m:.3f} m", "-"],
-         ["VIO error vs truth mean / max", f"{loop.vio_err_mean_m:.3f} / "
-                                            f"{loop.vio_err_max_m:.3f} m", "-"],
+          *both(lambda r: f"{r.blackout_truth_drift_m:.3f} m, {r.relocalisations}"), "-"],
+         ["square: deviation mean / max", *both(lambda r: f"{r.square_dev_mean_m:.3f} / "
+                                                         f"{r.square_dev_max_m:.3f} m"),
+          "flies it"],
+         ["square: worst corner after hold",
+          *both(lambda r: f"{r.square_corner_err_max_m:.3f} m"), "-"],
+         ["VIO error vs truth mean / max", *both(lambda r: f"{r.vio_err_mean_m:.3f} / "
+                                                          f"{r.vio_err_max_m:.3f} m"), "-"],
          ["landed / offset from home / hard touchdowns",
-          f"{'yes' if loop.landed else 'NO'} / {loop.landing_offset_m:.2f} m / "
-          f"{loop.hard_contacts}", "-"],
-         ["VIO resets / estimates sent", f"{loop.vio_resets} / {loop.vio_sent}", "-"]])
+          *both(lambda r: f"{'yes' if r.landed else 'NO'} / {r.landing_offset_m:.2f} m / "
+                          f"{r.hard_contacts}"), "-"],
+         ["VIO resets / estimates sent", *both(lambda r: f"{r.vio_resets} / {r.vio_sent}"),
+          "-"]])
     out = RESULTS_DIR / "bench" / "vio_closed_loop.png"
     _loop_figure(loop, out)
     print(f"figure: {out}")
@@ -286,11 +302,12 @@ LOOP_WORLD = "hall"
 LOOP_SPEED_M_S = 0.5
 
 
-def _closed_loop(w: int, h: int, seed: int, hover_s: float):
+def _closed_loop(w: int, h: int, seed: int, hover_s: float, relocalise: bool = True):
     from companion.vio.closed_loop import fly_hover_and_square
 
     return fly_hover_and_square(world=LOOP_WORLD, seed=seed, width=w, height=h,
-                                hover_s=hover_s, speed_m_s=LOOP_SPEED_M_S, workers=2)
+                                hover_s=hover_s, speed_m_s=LOOP_SPEED_M_S, workers=2,
+                                relocalise=relocalise)
 
 
 def _loop_figure(loop, out) -> None:

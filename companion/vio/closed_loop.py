@@ -102,7 +102,8 @@ def _blackout(sim, vio, blackout_s: float, truth: list) -> tuple[float, float, f
 def fly_hover_and_square(world: str = "hall", seed: int = 0, width: int = 320,
                          height: int = 240, hover_s: float = 60.0, side_m: float = 2.0,
                          speed_m_s: float = 0.5, alt_m: float = 1.2,
-                         workers: int = 1, blackout_s: float = 3.0) -> ClosedLoopResult:
+                         workers: int = 1, blackout_s: float = 3.0,
+                         relocalise: bool = True) -> ClosedLoopResult:
     """Fly the VIO-in-the-loop scenario (see the module notes) and score it.
 
     Parameters
@@ -124,6 +125,8 @@ def fly_hover_and_square(world: str = "hall", seed: int = 0, width: int = 320,
         Render processes.
     blackout_s
         The lens covered this long after the hover (0: no blackout).
+    relocalise
+        VIO keeps its keyframe database and relocalises (False: for comparison).
 
     Raises
     ------
@@ -135,7 +138,7 @@ def fly_hover_and_square(world: str = "hall", seed: int = 0, width: int = 320,
     from sitl.lockstep import Lockstep, LockstepConfig
 
     sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world=world, mocap=False))
-    vio = SitlVio(sim, world, seed, width, height, workers=workers)
+    vio = SitlVio(sim, world, seed, width, height, workers=workers, relocalise=relocalise)
     sim.ticks_hook.append(vio)
     mav = sim.mav
     try:

@@ -4,22 +4,23 @@ samples in (FC time), one output per frame out.
 Relocalisation (companion.vio.relocalisation) is driven here. While tracking is "ok", every
 keyframe goes into the keyframe database with the landmarks it sees (those seen in at least
 ``DB_MIN_OBS`` keyframes: refined enough to be a map). When tracking turns "degraded" or
-"lost" the estimate is suspect: the IMU carried it and it drifted. From then on each keyframe
-queries the database, until a place is recognised or tracking has been "ok" again for
-``SUSPECT_AFTER_OK_S`` (the new landmarks are then triangulated from the drifted poses: the
-estimate is consistent again, only offset, and a later match would still move it). When a
-place is recognised, its map points seen again go into the smoother as landmarks with priors
-at their stored positions (``VioBackend.attach_map``): weighed against the IMU, they pull the
-estimate back onto the map as far as they support it (after a failed update, "lost", the
-back end has already restarted from its last good state with a new reset_counter: the map
-points anchor the new window to the old map). A PnP pose from a few distant points is
-itself off by decimetres (0.2-0.4 m in the hall, measured against the truth), so taking it
-whole would often make a good IMU estimate worse. Only when the estimate is
-``RELOC_RESET_M`` or more from the pose found (it drifted beyond what fusing could pull
-back in one step), with ``RESET_MIN_INLIERS`` points behind the pose, does the back end
-restart at the pose found, with a new reset_counter
-(the FC takes the position whole, DESIGN.md section 4) and the matched map points as
-landmarks.
+"lost" the estimate is suspect: the IMU carried it and it drifted. From then on keyframes
+query the database (at most every ``QUERY_PERIOD_S``), until a place is recognised or
+tracking has been "ok" again for ``SUSPECT_AFTER_OK_S`` (the new landmarks are then
+triangulated from the drifted poses: the estimate is consistent again, only offset, and a
+later match would still move it). When a place is recognised, its map points seen again go
+into the smoother as landmarks with priors at their stored positions
+(``VioBackend.attach_map``): weighed against the IMU, they pull the estimate back onto the
+map as far as they support it (after a failed update, "lost", the back end has already
+restarted from its last good state with a new reset_counter: the map points anchor the new
+window to the old map). A PnP pose from a few distant points is itself off by decimetres
+(0.2-0.4 m in the hall, measured against the truth), so taking it whole would often make a
+good IMU estimate worse. Only when the estimate is ``RELOC_RESET_M`` or more from the pose
+found (it drifted beyond what fusing could pull back in one step), with
+``RESET_MIN_INLIERS`` points behind the pose, does the back end restart at the pose found,
+with a new reset_counter and the matched map points as landmarks. (The FC takes a reset's
+position whole and shifts its setpoints by the jump so that the vehicle does not move,
+DESIGN.md section 4; the executor's next target, in map coordinates, then puts it right.)
 """
 
 from __future__ import annotations
@@ -36,6 +37,8 @@ MAP_MIN_OBS = 5  # landmarks seen in this many keyframes go to the map: the rest
 # poorly triangulated and would put walls in the corridors
 DB_MIN_OBS = 3  # landmarks seen in this many keyframes go to the relocalisation database
 SUSPECT_AFTER_OK_S = 3.0  # an estimate stays suspect this long after tracking is ok again
+QUERY_PERIOD_S = 0.3  # at most one database query this often (a query costs ~40 ms at
+# 640 x 480; querying every keyframe of a long degraded stretch added 19 ms to every frame)
 RELOC_RESET_M = 1.0  # a pose found this far from the estimate resets it (nearer: fused)
 RESET_MIN_INLIERS = 30  # ... if this many points support it: a reset to a false match is
 # the one thing relocalisation must not do (fused, a false match is outweighed by the IMU)
@@ -101,6 +104,7 @@ class VioEstimator:
         self._ok_since: float | None = None
         self.reloc_events: list[RelocEvent] = []
         self.reloc_queries = 0
+        self._last_query_s = -np.inf
         self.reloc_ms = 0.0  # total time in database queries and inserts
 
     @property
@@ -158,7 +162,8 @@ class VioEstimator:
                 self._suspect_since = self._ok_since = None  # carry on from here
         event = None
         if self._suspect_since is not None:
-            if len(self.database):
+            if len(self.database) and t_s - self._last_query_s >= QUERY_PERIOD_S:
+                self._last_query_s = t_s
                 self.reloc_queries += 1
                 r_wb = Rotation.from_quat(state.q, scalar_first=True).as_matrix()
                 found = self.database.query(grey, tf.px, tf.ids, r_wb)

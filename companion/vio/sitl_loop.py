@@ -63,7 +63,8 @@ class SitlVio:
 
     def __init__(self, sim, world: str, seed: int, width: int = 320, height: int = 240,
                  config: VioConfig | None = None, navigator=None, workers: int = 1,
-                 latency_s: float = 0.05, settings: VioOutputSettings | None = None) -> None:
+                 latency_s: float = 0.05, settings: VioOutputSettings | None = None,
+                 relocalise: bool = True) -> None:
         from sitl.camera import CameraModel, CameraPool
 
         self.sim = sim
@@ -72,7 +73,8 @@ class SitlVio:
         s = sim.vehicle.state
         yaw0 = float(quat_to_euler(s.q)[2])
         self.processor = InlineVio(self.calib, config, origin_ned=tuple(s.pos_m),
-                                   origin_yaw_rad=yaw0, map_points=navigator is not None)
+                                   origin_yaw_rad=yaw0, map_points=navigator is not None,
+                                   relocalise=relocalise)
         self.component = VioComponent(self._grab, self.processor,
                                       fc_time_us=lambda t_s: round(t_s * 1e6),
                                       settings=settings, on_output=self._on_output)

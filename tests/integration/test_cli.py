@@ -166,6 +166,8 @@ def test_bench_vio_quick_scores_vio_against_vision_only_and_closes_the_loop(tmp_
     assert m["loop_hover_drift_max_m"] < 0.3 and m["loop_square_dev_mean_m"] < 0.3
     # the lens covered 3 s in the hover: the hover's view is recognised when it comes back
     assert m["loop_relocalisations"] >= 1 and m["loop_blackout_vio_err_after_m"] < 0.15
+    # and the same flight without relocalisation, for comparison (it may fail: a result)
+    assert m["loop_noreloc_completed"] == 0 or m["loop_noreloc_relocalisations"] == 0
     for png in ("vio_maze.png", "vio_closed_loop.png"):
         assert (tmp_path / "bench" / png).stat().st_size > 10_000
     assert "vision-only" in r.stdout and "closed loop" in r.stdout
