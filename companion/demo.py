@@ -287,6 +287,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         else None,
         "vio": None if vio is None else {
             "estimates_sent": vio.sent, "resets": vio.vio.reset_counter,
+            "relocalisations": vio.relocalisations,
             "error_mean_m": round(float(np.mean(vio_err)), 3) if vio_err is not None else None,
             "error_max_m": round(float(np.max(vio_err)), 3) if vio_err is not None else None,
             "frame_ms_mean": round(1e3 * float(np.mean(vio.latencies_s)), 1)
@@ -337,7 +338,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         ["ATE (VIO vs ground truth, unaligned RMSE)",
          "mocap in the loop (--nav vio flies on VIO)" if vio is None else
          f"{summary['ate_m']} m (max {summary['vio']['error_max_m']} m, "
-         f"{summary['vio']['resets']} resets)"],
+         f"{summary['vio']['resets']} resets, "
+         f"{summary['vio']['relocalisations']} relocalisations)"],
         ["outputs", str(run_dir)],
     ], console)
     sim.vehicle.close()

@@ -131,7 +131,8 @@ def write_report(run_dir: Path, summary: dict, log, events: list[tuple[float, st
         vio = summary.get("vio") or {}
         parts.append(f"<h2>VIO error against the ground truth</h2><p>RMSE "
                      f"{summary.get('ate_m')} m, max {vio.get('error_max_m')} m, "
-                     f"{vio.get('resets')} resets, {vio.get('estimates_sent')} estimates sent "
+                     f"{vio.get('resets')} resets, {vio.get('relocalisations')} "
+                     f"relocalisations, {vio.get('estimates_sent')} estimates sent "
                      f"to the FC</p><img alt='VIO error' src='{_vio_plot(*vio_errors)}'>")
     if len(log) > 2:
         parts.append("<h2>Altitude, attitude, motors</h2>"

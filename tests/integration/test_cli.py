@@ -254,6 +254,7 @@ def test_demo_on_vio_has_no_ground_truth_in_the_loop_and_reports_its_error(tmp_p
     doc = json.loads(summary.read_text())
     assert doc["navigation"] == "vio" and doc["ok"] == (r.returncode == 0)
     assert doc["vio"]["estimates_sent"] > 100 and doc["distance_m"] > 2.0  # it flew on VIO
+    assert doc["vio"]["relocalisations"] >= 0 and "relocalisations" in r.stdout
     assert isinstance(doc["ate_m"], float) and doc["ate_m"] > 0.0
     html = (tmp_path / doc["report"]).read_text()
     assert "VIO error against the ground truth" in html
