@@ -224,7 +224,7 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
     _blackout_table(scenarios, metrics)
     print_table("paper (ORB-SLAM3 mono-inertial on a Pi 4; Tables 5 and 10)",
                 ["metric", "paper", "Veg (this machine)"],
-                [["rate", PAPER["rate"], f"{1000.0 / metrics['mean_vio_frame_ms_mean']:.0f} Hz "
+                [["rate", PAPER["rate"], f"{1000.0 / metrics['mean_vio_frame_ms_mean']:.1f} Hz "
                                          "could be kept up (mean over scenarios)"],
                  ["CPU", PAPER["cpu"], ", ".join(
                      f"{s.name} {metrics[f'{s.name}_vio_core_pct_at_10hz']:.0f} %"
