@@ -12,8 +12,9 @@ STAGE, said in the output and the JSON: by default position comes from ground tr
 VIO component (companion.vio.sitl_loop) on the rendered camera is the FC's only position
 source and its landmarks (two hits per wall) the map's only points; the navigator creeps
 into unseen space at ``sitl_loop.VIO_CREEP_M_S`` (a monocular map grows only while the camera
-translates, so waiting to see first waits for ever). VIO's error against the truth and its
-resets are reported; relocalisation is not built, so there is none to count.
+translates, so waiting to see first waits for ever). VIO's error against the truth, its
+resets and its relocalisations are reported (``--no-reloc``: VIO without its keyframe
+database, for comparison).
 
 Metrics per trial: success (mission done, landed within 0.5 m of the goal, the most the
 navigator moves a goal off an obstacle it turns out to be next to, and no collision),
@@ -60,7 +61,7 @@ def _true_shortest_m(world, start_ne, radius_m) -> float:
 
 
 def trial(seed: int, out_dir=None, clearance_m: float | None = None,
-          nav_source: str = "mocap") -> dict:
+          nav_source: str = "mocap", relocalise: bool = True) -> dict:
     """One maze flight; returns its metrics. ``clearance_m``: the legs' preferred clearance
     from obstacles (None: the navigator's default, shortest paths at its radius);
     ``nav_source``: ``mocap`` (ground-truth position and landmarks) or ``vio`` (the
@@ -89,7 +90,7 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
         ex = MissionExecutor(MissionStore(mission=_items(world, origin)), origin, 0.8,
                              navigator=nav)
         if vio_on:
-            vio = sitl_loop.SitlVio(sim, "maze", seed, navigator=nav)
+            vio = sitl_loop.SitlVio(sim, "maze", seed, navigator=nav, relocalise=relocalise)
             sim.ticks_hook.insert(0, vio)
         if not (sitl_loop.wait_vio_position(sim) if vio_on else sim.wait_healthy(5)):
             return {"seed": seed, "success": 0, "reason": "estimator not healthy"}
@@ -116,7 +117,8 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
             err = np.array(vio.errors_m) if vio.errors_m else np.array([math.nan])
             m.update({"vio_error_mean_m": float(np.mean(err)),
                       "vio_error_max_m": float(np.max(err)),
-                      "vio_resets": vio.vio.reset_counter})
+                      "vio_resets": vio.vio.reset_counter,
+                      "vio_relocalisations": vio.relocalisations})
         if out_dir is not None:
             plot_flight(out_dir / f"trial_{seed:03d}.png", world, sim.log,
                         np.array([world.start[:2], world.goal]), grid, out.commanded,
@@ -129,15 +131,17 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
 
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None,
-        clearance_m: float | None = None, nav_source: str = "mocap") -> dict[str, float]:
+        clearance_m: float | None = None, nav_source: str = "mocap",
+        relocalise: bool = True) -> dict[str, float]:
     """Fly the trials, print the table beside the paper's, write JSON and figures.
     ``clearance_m``: the legs' preferred clearance (None: the navigator's default);
-    ``nav_source``: ``mocap`` or ``vio`` (see :func:`trial`)."""
+    ``nav_source``: ``mocap`` or ``vio`` (see :func:`trial`); ``relocalise``: VIO keeps
+    its keyframe database."""
     n = trials or (3 if quick else 20)
     out_dir = RESULTS_DIR / "bench" / "maze"
     results = []
     for k in range(n):
-        r = trial(seed + k, out_dir, clearance_m, nav_source)
+        r = trial(seed + k, out_dir, clearance_m, nav_source, relocalise)
         results.append(r)
         print(f"trial {k + 1}/{n} (seed {seed + k}): "
               f"{'success' if r['success'] else 'FAILED ' + r.get('reason', '')} "
@@ -145,7 +149,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
               f"deviation {r.get('deviation_mean_m', math.nan):.3f} m mean", flush=True)
     ok = [r for r in results if r["success"]]
     key = ("path_m", "shortest_m", "deviation_mean_m", "deviation_max_m", "time_s",
-           "collisions", "replans", "vio_error_mean_m", "vio_error_max_m", "vio_resets")
+           "collisions", "replans", "vio_error_mean_m", "vio_error_max_m", "vio_resets",
+           "vio_relocalisations")
 
     def mean(name, rows=results):
         vals = [r[name] for r in rows if name in r and np.isfinite(r[name])]
@@ -186,8 +191,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
          ["collisions (mean)", f"{m['collisions_mean']:.2f}", "-"],
          ["replans (mean)", f"{m['replans_mean']:.1f}", "1 Hz"],
          vio_row,
-         ["relocalizations", "not built (VIO resets: "
-                             f"{m['vio_resets_mean']:.1f} mean)" if nav_source == "vio"
+         ["relocalizations", (f"{m['vio_relocalisations_mean']:.1f} mean (VIO resets "
+                              f"{m['vio_resets_mean']:.1f} mean)" if relocalise
+                              else "off (--no-reloc)") if nav_source == "vio"
           else "n/a (ground truth)", PAPER["relocalizations"]]])
     path = write_result("maze", m, seed)
     print(f"figures: {out_dir}/trial_*.png")

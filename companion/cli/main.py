@@ -61,6 +61,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             raise VegError(f"--nav applies to `veg bench maze` (and `veg demo`), not to "
                            f"{args.name!r}")
         kwargs["nav_source"] = args.nav
+    if args.no_reloc:
+        if args.name != "maze" or args.nav != "vio":
+            raise VegError("--no-reloc applies to `veg bench maze --nav vio`")
+        kwargs["relocalise"] = False
     for opt in ("coco", "faces"):
         if getattr(args, opt):
             if args.name != "vision":
@@ -544,6 +548,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--nav", choices=("mocap", "vio"), default="mocap",
                    help="maze: the FC's position and the map from mocap + true landmarks "
                         "(default) or from VIO (no ground truth in the loop)")
+    p.add_argument("--no-reloc", action="store_true",
+                   help="maze --nav vio: VIO without its keyframe database (no "
+                        "relocalisation), for comparison")
     p.add_argument("--clearance", type=float, default=0.0,
                    help="maze, faults: the mission legs' preferred clearance from obstacles "
                         "[m] (default the navigator's 0.5; 0.35: shortest paths at its radius)")

@@ -57,6 +57,9 @@ class VioConfig:
     smoother: str = "batch"  # BatchFixedLagSmoother (LM over the window) or "incremental"
     # (iSAM2: 2x faster, but 1 of 6 recorded runs hit an indeterminate system and diverged)
     batch_iterations: int = 10
+    lm_relative_tol: float = 1e-2  # Levenberg-Marquardt stops when an iteration lowers the
+    # error by less than this fraction: on recorded maze and hall flights 1e-2 gave the same
+    # ATE as GTSAM's default 1e-5 (to the millimetre) in 40 % less time per frame
     min_obs_triangulate: int = 3
     max_reproj_px: float = 2.0
     min_depth_m: float = 0.2
@@ -169,6 +172,7 @@ class VioBackend:
         if self.cfg.smoother == "batch":  # Levenberg-Marquardt over the whole window
             lm = gtsam.LevenbergMarquardtParams()
             lm.setMaxIterations(self.cfg.batch_iterations)
+            lm.setRelativeErrorTol(self.cfg.lm_relative_tol)
             self.smoother = gtsam.BatchFixedLagSmoother(self.cfg.lag_s, lm)
         else:
             params = gtsam.ISAM2Params()

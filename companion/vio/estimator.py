@@ -8,19 +8,22 @@ keyframe goes into the keyframe database with the landmarks it sees (those seen 
 query the database (at most every ``QUERY_PERIOD_S``), until a place is recognised or
 tracking has been "ok" again for ``SUSPECT_AFTER_OK_S`` (the new landmarks are then
 triangulated from the drifted poses: the estimate is consistent again, only offset, and a
-later match would still move it). When a place is recognised, its map points seen again go
-into the smoother as landmarks with priors at their stored positions
-(``VioBackend.attach_map``): weighed against the IMU, they pull the estimate back onto the
-map as far as they support it (after a failed update, "lost", the back end has already
-restarted from its last good state with a new reset_counter: the map points anchor the new
-window to the old map). A PnP pose from a few distant points is itself off by decimetres
-(0.2-0.4 m in the hall, measured against the truth), so taking it whole would often make a
-good IMU estimate worse. Only when the estimate is ``RELOC_RESET_M`` or more from the pose
-found (it drifted beyond what fusing could pull back in one step), with
-``RESET_MIN_INLIERS`` points behind the pose, does the back end restart at the pose found,
-with a new reset_counter and the matched map points as landmarks. (The FC takes a reset's
-position whole and shifts its setpoints by the jump so that the vehicle does not move,
-DESIGN.md section 4; the executor's next target, in map coordinates, then puts it right.)
+later match would still move it). A pose found farther from the estimate than the IMU can
+have drifted in the time it was suspect (``GATE_BASE_M`` plus an unmodelled
+``GATE_ACCEL_M_S2``) is refused: look-alike places (the maze's repeated walls) match too.
+When a place is recognised, its map points seen again go into the smoother as landmarks with
+priors at their stored positions (``VioBackend.attach_map``): weighed against the IMU, they
+pull the estimate back onto the map as far as they support it (after a failed update,
+"lost", the back end has already restarted from its last good state with a new
+reset_counter: the map points anchor the new window to the old map). A PnP pose from a few
+distant points is itself off by decimetres (0.2-0.4 m in the hall, measured against the
+truth), so taking it whole would often make a good IMU estimate worse. Only when the
+estimate is ``RELOC_RESET_M`` or more from the pose found (it drifted beyond what fusing
+could pull back in one step), with ``RESET_MIN_INLIERS`` points behind the pose and the next
+query agreeing, does the back end restart at the pose found, with a new reset_counter and
+the matched map points as landmarks. (The FC takes a reset's position whole and shifts its
+setpoints by the jump so that the vehicle does not move, DESIGN.md section 4; the executor's
+next target, in map coordinates, then puts it right.)
 """
 
 from __future__ import annotations
@@ -40,8 +43,13 @@ SUSPECT_AFTER_OK_S = 3.0  # an estimate stays suspect this long after tracking i
 QUERY_PERIOD_S = 0.3  # at most one database query this often (a query costs ~40 ms at
 # 640 x 480; querying every keyframe of a long degraded stretch added 19 ms to every frame)
 RELOC_RESET_M = 1.0  # a pose found this far from the estimate resets it (nearer: fused)
-RESET_MIN_INLIERS = 30  # ... if this many points support it: a reset to a false match is
-# the one thing relocalisation must not do (fused, a false match is outweighed by the IMU)
+RESET_MIN_INLIERS = 30  # ... if this many points support it and the next query agrees
+CONFIRM_M = 0.3  # (its jump within this of the first's, plus CONFIRM_DRIFT_M_S for the
+CONFIRM_DRIFT_M_S = 1.0  # time between: the estimate drifts on): a reset to a false match is
+# the one thing relocalisation must not do
+GATE_BASE_M = 0.5  # a pose found farther from the estimate than the IMU can have drifted
+GATE_ACCEL_M_S2 = 0.5  # (this much plus an unmodelled 0.5 m/s^2 over the time suspect) is
+# refused: the maze's walls repeat, and one look-alike gave 36 inliers 4.9 m away
 
 
 @dataclass
@@ -104,6 +112,9 @@ class VioEstimator:
         self._ok_since: float | None = None
         self.reloc_events: list[RelocEvent] = []
         self.reloc_queries = 0
+        self.reloc_rejected = 0  # poses found beyond the drift gate (look-alike places)
+        self._pending_jump: tuple[float, np.ndarray] | None = None  # a reset waiting for
+        # confirmation: when, and the jump
         self._last_query_s = -np.inf
         self.reloc_ms = 0.0  # total time in database queries and inserts
 
@@ -146,6 +157,40 @@ class VioEstimator:
             out.camera_ned = state.pos + r_wb.apply(self.calib.t_body_cam)
         return out
 
+    def _gate_m(self, t_s: float) -> float:
+        """How far the estimate may have drifted since it became suspect [m]."""
+        dt = t_s - (self._suspect_since if self._suspect_since is not None else t_s)
+        return GATE_BASE_M + 0.5 * GATE_ACCEL_M_S2 * dt * dt
+
+    def _use(self, tf, state, found) -> tuple[Any, RelocEvent | None]:
+        """Fuse a pose found in the database, reset to it, or refuse it (module notes)."""
+        jump_vec = found.pos_ned_m - state.pos
+        jump = float(np.linalg.norm(jump_vec))
+        if jump > self._gate_m(tf.t_s):
+            self.reloc_rejected += 1  # farther than the IMU can have drifted: a look-alike
+            return state, None
+        if jump > RELOC_RESET_M:
+            pending, self._pending_jump = self._pending_jump, None
+            if found.inliers < RESET_MIN_INLIERS:
+                return state, None
+            # the next query agrees if the jump changed by what the IMU can have drifted
+            # in between: the pose found moved as the estimate did
+            if pending is None or np.linalg.norm(jump_vec - pending[1]) > (
+                    CONFIRM_M + CONFIRM_DRIFT_M_S * (tf.t_s - pending[0])):
+                self._pending_jump = (tf.t_s, jump_vec)  # wait for the next query to agree
+                return state, None
+            state = self.backend.relocalise(tf, found.r_world_body, found.pos_ned_m,
+                                            found.seeds)
+            applied = True
+        else:  # the map points weighed against the IMU in the smoother
+            state = self.backend.attach_map(tf, found.seeds)
+            applied = False
+        event = RelocEvent(tf.t_s, jump, found.inliers, found.keyframe_t_s, applied,
+                           float(np.linalg.norm(state.pos - found.pos_ned_m)))
+        self.reloc_events.append(event)
+        self._suspect_since = self._ok_since = self._pending_jump = None
+        return state, event
+
     def _relocalisation(self, tf, grey: np.ndarray, state) -> tuple[Any, RelocEvent | None]:
         """Database insert or query for a keyframe (see the module notes)."""
         from scipy.spatial.transform import Rotation
@@ -158,8 +203,8 @@ class VioEstimator:
             self._ok_since = None
         elif state.tracking == "ok" and self._suspect_since is not None:
             self._ok_since = t_s if self._ok_since is None else self._ok_since
-            if t_s - self._ok_since > SUSPECT_AFTER_OK_S:
-                self._suspect_since = self._ok_since = None  # carry on from here
+            if t_s - self._ok_since > SUSPECT_AFTER_OK_S:  # carry on from here
+                self._suspect_since = self._ok_since = self._pending_jump = None
         event = None
         if self._suspect_since is not None:
             if len(self.database) and t_s - self._last_query_s >= QUERY_PERIOD_S:
@@ -168,17 +213,7 @@ class VioEstimator:
                 r_wb = Rotation.from_quat(state.q, scalar_first=True).as_matrix()
                 found = self.database.query(grey, tf.px, tf.ids, r_wb)
                 if found is not None:
-                    jump = float(np.linalg.norm(found.pos_ned_m - state.pos))
-                    applied = jump > RELOC_RESET_M and found.inliers >= RESET_MIN_INLIERS
-                    if applied:  # the estimate is not worth keeping: start again there
-                        state = self.backend.relocalise(tf, found.r_world_body, found.pos_ned_m,
-                                                        found.seeds)
-                    else:  # the map points weighed against the IMU in the smoother
-                        state = self.backend.attach_map(tf, found.seeds)
-                    event = RelocEvent(t_s, jump, found.inliers, found.keyframe_t_s, applied,
-                                       float(np.linalg.norm(state.pos - found.pos_ned_m)))
-                    self.reloc_events.append(event)
-                    self._suspect_since = self._ok_since = None
+                    state, event = self._use(tf, state, found)
         elif state.tracking == "ok":
             pts, tids = self.backend.landmarks_with_ids(set(tf.ids.tolist()), min_obs=DB_MIN_OBS)
             if len(tids) >= self.database.cfg.min_inliers:
