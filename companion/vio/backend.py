@@ -346,25 +346,68 @@ class VioBackend:
                 return None
         return pt
 
-    def _reset(self, t_s: float) -> None:
-        """Start a new estimator from the last good state (a new reset_counter)."""
+    def _restart(self, t_s: float, pose, pose_sigmas: np.ndarray, vel,
+                 vel_sigma_m_s: float):
+        """A new smoother from one state: a new keyframe index with priors on its pose,
+        velocity and bias (kept). Returns the graph, values and stamps to add to and
+        update with."""
         self.reset_counter += 1
-        pose, vel, bias = self._state.pose(), self._state.velocity(), self._bias
         self._new_smoother()
         self._tracks.clear()
         self._k += 1
         k = self._k
         g = gtsam.NonlinearFactorGraph()
-        g.add(gtsam.PriorFactorPose3(X(k), pose, gtsam.noiseModel.Isotropic.Sigma(6, 0.05)))
-        g.add(gtsam.PriorFactorVector(V(k), vel, gtsam.noiseModel.Isotropic.Sigma(3, 0.2)))
-        g.add(gtsam.PriorFactorConstantBias(B(k), bias, gtsam.noiseModel.Isotropic.Sigma(6, 0.05)))
+        g.add(gtsam.PriorFactorPose3(X(k), pose, gtsam.noiseModel.Diagonal.Sigmas(pose_sigmas)))
+        g.add(gtsam.PriorFactorVector(V(k), vel, gtsam.noiseModel.Isotropic.Sigma(
+            3, vel_sigma_m_s)))
+        g.add(gtsam.PriorFactorConstantBias(B(k), self._bias,
+                                            gtsam.noiseModel.Isotropic.Sigma(6, 0.05)))
         v = gtsam.Values()
         v.insert(X(k), pose)
         v.insert(V(k), vel)
-        v.insert(B(k), bias)
-        self._update(g, v, {X(k): t_s, V(k): t_s, B(k): t_s})
-        self._pim.resetIntegrationAndSetBias(bias)
+        v.insert(B(k), self._bias)
+        self._pim.resetIntegrationAndSetBias(self._bias)
         self._t_kf = t_s
+        return g, v, {X(k): t_s, V(k): t_s, B(k): t_s}
+
+    def _seed(self, g, v, stamps: dict, t_s: float, seeds, sigma_m: float) -> None:
+        """Map points seen again as landmarks of keyframe ``self._k``: each seed (track id or
+        -1, pixel, stored world point) a landmark with a prior of ``sigma_m`` at its stored
+        position and a projection factor; a seed that is a track goes on being observed in
+        the keyframes that follow (one already a landmark of this window is left alone)."""
+        for tid, px, pt in seeds:
+            tr = self._tracks.get(int(tid)) if tid >= 0 else None
+            if tr is not None and tr.key is not None:
+                continue
+            key = L(self._next_landmark)
+            self._next_landmark += 1
+            if tid >= 0:
+                if tr is None:
+                    tr = self._tracks[int(tid)] = _Track([(self._k, np.asarray(px, float))])
+                tr.key = key
+            v.insert(key, np.asarray(pt, float))
+            g.add(gtsam.PriorFactorPoint3(key, np.asarray(pt, float),
+                                          gtsam.noiseModel.Isotropic.Sigma(3, sigma_m)))
+            g.add(gtsam.GenericProjectionFactorCal3_S2(
+                gtsam.Point2(*px), self.pix_noise, X(self._k), key, self.K, self.body_P_cam))
+            stamps[key] = t_s
+
+    def _take_estimate(self) -> None:
+        k = self._k
+        self._state = gtsam.NavState(self.estimate.atPose3(X(k)), self.estimate.atVector(V(k)))
+        self._bias = self.estimate.atConstantBias(B(k))
+        self._pim.resetIntegrationAndSetBias(self._bias)
+
+    def _replace_state(self, tf: TrackedFrame) -> VioState:
+        if self.states and self.states[-1].t_s == tf.t_s:
+            self.states.pop()
+        return self._emit(tf, True)
+
+    def _reset(self, t_s: float) -> None:
+        """Start a new estimator from the last good state (a new reset_counter)."""
+        g, v, stamps = self._restart(t_s, self._state.pose(), np.full(6, 0.05),
+                                     self._state.velocity(), 0.2)
+        self._update(g, v, stamps)
 
     def relocalise(self, tf: TrackedFrame, r_world_body: np.ndarray, pos_ned_m: np.ndarray,
                    seeds=(), pose_sigma: tuple[float, float] = (0.05, 0.3),
@@ -376,81 +419,31 @@ class VioBackend:
         ``pose_sigma``: rotation [rad], position [m] of the pose prior (loose: a PnP pose
         from distant points is off by decimetres; the seeds refine it). Returns the state
         that replaces the one emitted for ``tf``."""
-        self.reset_counter += 1
         pose = gtsam.Pose3(gtsam.Rot3(np.asarray(r_world_body, float)),
                            np.asarray(pos_ned_m, float))
         # the velocity is the IMU's (relocalisation gives none), loosely held: the IMU that
         # drifted this far got its velocity wrong too; the seeded landmarks in the frames
         # that follow give it again
-        vel, bias = self._state.velocity(), self._bias
-        self._new_smoother()
-        self._tracks.clear()
-        self._k += 1
-        k = self._k
-        g = gtsam.NonlinearFactorGraph()
-        g.add(gtsam.PriorFactorPose3(X(k), pose, gtsam.noiseModel.Diagonal.Sigmas(np.array(
-            [pose_sigma[0]] * 3 + [pose_sigma[1]] * 3))))
-        g.add(gtsam.PriorFactorVector(V(k), vel, gtsam.noiseModel.Isotropic.Sigma(3, 1.0)))
-        g.add(gtsam.PriorFactorConstantBias(B(k), bias, gtsam.noiseModel.Isotropic.Sigma(6, 0.05)))
-        v = gtsam.Values()
-        v.insert(X(k), pose)
-        v.insert(V(k), vel)
-        v.insert(B(k), bias)
-        stamps = {X(k): tf.t_s, V(k): tf.t_s, B(k): tf.t_s}
-        for tid, px, pt in seeds:
-            key = L(self._next_landmark)
-            self._next_landmark += 1
-            if tid >= 0:  # a track: observed again in the keyframes that follow
-                self._tracks[int(tid)] = _Track([(k, np.asarray(px, float))], key)
-            v.insert(key, np.asarray(pt, float))
-            g.add(gtsam.PriorFactorPoint3(key, np.asarray(pt, float),
-                                          gtsam.noiseModel.Isotropic.Sigma(3, seed_sigma_m)))
-            g.add(gtsam.GenericProjectionFactorCal3_S2(
-                gtsam.Point2(*px), self.pix_noise, X(k), key, self.K, self.body_P_cam))
-            stamps[key] = tf.t_s
+        g, v, stamps = self._restart(tf.t_s, pose, np.array([pose_sigma[0]] * 3
+                                                            + [pose_sigma[1]] * 3),
+                                     self._state.velocity(), 1.0)
+        self._seed(g, v, stamps, tf.t_s, seeds, seed_sigma_m)
         self._update(g, v, stamps)
-        self._state = gtsam.NavState(self.estimate.atPose3(X(k)), self.estimate.atVector(V(k)))
-        self._pim.resetIntegrationAndSetBias(bias)
-        self._t_kf = tf.t_s
+        self._take_estimate()
         self._reset_t = -np.inf  # found, not lost
-        if self.states and self.states[-1].t_s == tf.t_s:
-            self.states.pop()
-        return self._emit(tf, True)
+        return self._replace_state(tf)
 
     def attach_map(self, tf: TrackedFrame, seeds, seed_sigma_m: float = 0.1) -> VioState:
-        """Map points seen again in the keyframe ``tf`` just added: each seed (track id or -1,
-        pixel, stored world point) becomes a landmark with a prior of ``seed_sigma_m`` at its
-        stored position and a projection factor on this keyframe; a seed that is a track
-        goes on being observed in the keyframes that follow. The smoother weighs them
-        against the IMU: the estimate moves back onto the map as far as they support it
-        (no reset). Returns the state that replaces the one emitted for ``tf``."""
-        k = self._k
-        g = gtsam.NonlinearFactorGraph()
-        v = gtsam.Values()
-        stamps = {}
-        for tid, px, pt in seeds:
-            tr = self._tracks.get(int(tid)) if tid >= 0 else None
-            if tr is not None and tr.key is not None:
-                continue  # already a landmark of this window
-            key = L(self._next_landmark)
-            self._next_landmark += 1
-            if tr is not None:
-                tr.key = key
-            v.insert(key, np.asarray(pt, float))
-            g.add(gtsam.PriorFactorPoint3(key, np.asarray(pt, float),
-                                          gtsam.noiseModel.Isotropic.Sigma(3, seed_sigma_m)))
-            g.add(gtsam.GenericProjectionFactorCal3_S2(
-                gtsam.Point2(*px), self.pix_noise, X(k), key, self.K, self.body_P_cam))
-            stamps[key] = tf.t_s
+        """Map points seen again in the keyframe ``tf`` just added, as landmarks
+        (:meth:`_seed`). The smoother weighs them against the IMU: the estimate moves back
+        onto the map as far as they support it (no reset). Returns the state that replaces
+        the one emitted for ``tf``."""
+        g, v, stamps = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
+        self._seed(g, v, stamps, tf.t_s, seeds, seed_sigma_m)
         if stamps:
             self._update(g, v, stamps)
-            self._state = gtsam.NavState(self.estimate.atPose3(X(k)),
-                                         self.estimate.atVector(V(k)))
-            self._bias = self.estimate.atConstantBias(B(k))
-            self._pim.resetIntegrationAndSetBias(self._bias)
-        if self.states and self.states[-1].t_s == tf.t_s:
-            self.states.pop()
-        return self._emit(tf, True)
+            self._take_estimate()
+        return self._replace_state(tf)
 
     def landmarks(self, ids=None, min_obs: int = 1) -> np.ndarray:
         """(k, 3) world positions of the estimated landmarks (those of ``ids`` if given,
