@@ -461,6 +461,11 @@ class VioBackend:
                 tids.append(tid)
         return np.asarray(out, dtype=float).reshape(-1, 3), tids
 
+    def observations(self, tids) -> np.ndarray:
+        """Keyframes each of these tracks' landmarks was seen in (0 for a track not held)."""
+        return np.array([len(self._tracks[t].obs) if t in self._tracks else 0 for t in tids],
+                        dtype=int)
+
     def _emit(self, tf: TrackedFrame, keyframe: bool, nav=None) -> VioState:
         t_s = tf.t_s
         nav = nav or self._state

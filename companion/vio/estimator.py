@@ -71,6 +71,8 @@ class VioOutput:
     state: Any  # companion.vio.backend.VioState (FC time)
     latency_s: float  # front + back end time for its frame
     map_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # new, world NED
+    map_point_obs: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # the
+    # keyframes each was seen in so far (>= MAP_MIN_OBS)
     camera_ned: np.ndarray | None = None  # camera centre at a keyframe (rays for the map)
     relocalised: RelocEvent | None = None  # a place recognised in this frame
 
@@ -153,6 +155,7 @@ class VioEstimator:
             pts, ids = self.backend.landmarks_with_ids(new_ids, min_obs=MAP_MIN_OBS)
             self._mapped |= set(ids)
             out.map_points = pts
+            out.map_point_obs = self.backend.observations(ids)
             r_wb = Rotation.from_quat(state.q, scalar_first=True)
             out.camera_ned = state.pos + r_wb.apply(self.calib.t_body_cam)
         return out

@@ -14,7 +14,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from companion.vio.calibration import sitl_calibration
-from companion.vio.estimator import VioEstimator
+from companion.vio.estimator import MAP_MIN_OBS, VioEstimator
 from companion.vio.relocalisation import KeyframeDatabase
 from companion.vio.sources import Frame
 
@@ -160,7 +160,8 @@ def _pos(t: float) -> np.ndarray:
 def _fly(calib, relocalise: bool, seed: int = 0):
     rng = np.random.default_rng(seed)
     tex = _texture(3)
-    est = VioEstimator(calib, origin_ned=(0.0, 0.0, -1.0), relocalise=relocalise)
+    est = VioEstimator(calib, origin_ned=(0.0, 0.0, -1.0), relocalise=relocalise,
+                       map_points=True)
     truth, out = [], []
     t_imu = 0.0
     # the IMU's acceleration by differentiating the positions the camera is rendered at
@@ -185,6 +186,7 @@ def _fly(calib, relocalise: bool, seed: int = 0):
             truth.append(p)
     err = np.array([np.linalg.norm(o.state.pos - p) for o, p in zip(out, truth, strict=True)])
     t = np.array([o.state.t_s for o in out])
+    est.outputs = out
     return est, t, err
 
 
@@ -203,3 +205,9 @@ def test_relocalisation_removes_the_drift_of_a_blackout(calib):
     assert BLACKOUT_S[1] <= e.t_s < BLACKOUT_S[1] + 1.0 and e.keyframe_t_s < BLACKOUT_S[0]
     assert e.applied and e.inliers >= 20 and with_db.backend.reset_counter == 1
     assert err[end].mean() < 0.2 and err[end].mean() < 0.5 * err2[end].mean()
+    # the map points handed to the mapping module lie on the wall, with their counts
+    before_out = [o for o in with_db.outputs if o.state.t_s < BLACKOUT_S[0]]
+    pts = np.concatenate([o.map_points for o in before_out])
+    obs = np.concatenate([o.map_point_obs for o in before_out])
+    assert len(pts) > 50 and len(obs) == len(pts) and obs.min() >= MAP_MIN_OBS
+    assert np.median(np.abs(pts[:, 0] - WALL_NORTH_M)) < 0.05
