@@ -11,9 +11,10 @@ same way and
    ``cv2.BFMatcher`` with ``NORM_HAMMING``; Lowe's ratio test against the second best),
 2. the keyframes that collect the most matches are the place candidates (voting, the idea of
    DBoW2's keyframe scoring without its vocabulary: the database of one flight is small
-   enough to search exhaustively, a few milliseconds here),
+   enough to search exhaustively; a whole query is ~40 ms at 640 x 480 here),
 3. for each candidate in turn, its matches give 2-D/3-D correspondences and
-   ``cv2.solvePnPRansac`` (EPnP hypotheses, RANSAC) the camera pose, refined on the inliers
+   ``cv2.solvePnPRansac`` (AP3P hypotheses: SQPnP's cost 35 ms a query) the camera pose,
+   refined on the inliers
    with ``cv2.solvePnPRefineLM``; accepted with ``min_inliers`` inliers at most
    ``ransac_px`` off, and only if its gravity direction agrees with the IMU's (roll and
    pitch are observable from the accelerometer and do not drift: a pose tilted more than
