@@ -14,11 +14,10 @@ same way and
    enough to search exhaustively; a whole query is ~40 ms at 640 x 480 here),
 3. for each candidate in turn, its matches give 2-D/3-D correspondences and
    ``cv2.solvePnPRansac`` (AP3P hypotheses: SQPnP's cost 35 ms a query) the camera pose,
-   refined on the inliers
-   with ``cv2.solvePnPRefineLM``; accepted with ``min_inliers`` inliers at most
-   ``ransac_px`` off, and only if its gravity direction agrees with the IMU's (roll and
-   pitch are observable from the accelerometer and do not drift: a pose tilted more than
-   ``max_tilt_deg`` from the estimate's is a false match).
+   refined on the inliers with ``cv2.solvePnPRefineLM``; accepted with ``min_inliers``
+   inliers at most ``ransac_px`` off, and only if its gravity direction agrees with the
+   IMU's (roll and pitch are observable from the accelerometer and do not drift: a pose
+   tilted more than ``max_tilt_deg`` from the estimate's is a false match).
 
 The descriptors are upright (angle 0): the camera looks forward from a vehicle that flies
 level, so views of a place differ in position and yaw, not in image rotation, and upright
