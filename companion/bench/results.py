@@ -7,6 +7,7 @@ that carry their units, prints a table and states machine, seed and commit.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -22,8 +23,11 @@ from rich.table import Table
 RESULTS_DIR = Path(os.environ.get("VEG_RESULTS_DIR", "results"))
 
 
+@functools.cache
 def git_commit() -> str:
-    """Commit of the source tree (with ``-dirty`` when it has uncommitted changes)."""
+    """Commit of the source tree (with ``-dirty`` when it has uncommitted changes), as it was
+    when this module was first imported: the code a benchmark loaded, not a commit made
+    while it ran (a long run named a later commit before)."""
     here = Path(__file__).resolve().parent
     try:
         sha = subprocess.run(
@@ -37,6 +41,9 @@ def git_commit() -> str:
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return f"{sha}-dirty" if dirty else sha
+
+
+git_commit()  # at import, see its docstring
 
 
 def machine_description() -> str:
