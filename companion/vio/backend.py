@@ -319,9 +319,7 @@ class VioBackend:
         self._update(g, vals, stamps)
         self._k = k
         self._t_kf = tf.t_s
-        self._state = gtsam.NavState(self.estimate.atPose3(X(k)), self.estimate.atVector(V(k)))
-        self._bias = self.estimate.atConstantBias(B(k))
-        self._pim.resetIntegrationAndSetBias(self._bias)
+        self._take_estimate()
 
     def _triangulate(self, obs, poses) -> np.ndarray | None:
         c = self.cfg
@@ -393,6 +391,7 @@ class VioBackend:
             stamps[key] = t_s
 
     def _take_estimate(self) -> None:
+        """The newest keyframe's smoothed state and bias become the prediction's start."""
         k = self._k
         self._state = gtsam.NavState(self.estimate.atPose3(X(k)), self.estimate.atVector(V(k)))
         self._bias = self.estimate.atConstantBias(B(k))

@@ -88,7 +88,6 @@ def _blackout(sim, vio, blackout_s: float, truth: list) -> tuple[float, float, f
     n0 = len(vio.errors_m)
     before = vio.errors_m[-1] if vio.errors_m else float("nan")
     drift = 0.0
-    vio.camera_black = True
     for k in range(int((blackout_s + BLACKOUT_RECOVERY_S) * 10)):
         vio.camera_black = k < blackout_s * 10
         sim.run(0.1)

@@ -34,7 +34,7 @@ class VioRun:
     frame_latency_ms_mean: float  # front end + back end, per frame, on this machine
     frame_latency_ms_p95: float
     keyframes: int
-    relocalisations: int = 0  # resets to a pose found in the keyframe database
+    relocalisations: int = 0  # places recognised in the keyframe database (fused or reset)
     reloc_events: list = field(default_factory=list)  # companion.vio.estimator.RelocEvent
     reloc_ms: float = 0.0  # total time in the database (inserts and queries)
 
