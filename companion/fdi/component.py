@@ -11,7 +11,10 @@ VEG_FDI_STATUS at ``status_hz`` (and at once on a change of state). On a confirm
    a smaller one keeps four-rotor control;
 4. with landing zones configured: the zone is chosen (``emergency.choose_zone``) and the
    route-then-descend profile streamed at 20 Hz until the FC disarms; without zones the FC
-   descends where it is.
+   descends where it is. On four rotors the route is flown in offboard mode and the descent
+   handed to the FC's LAND mode (MAV_CMD_NAV_LAND, re-sent until acknowledged) once over
+   the zone, as a MAVSDK app lands with ``action.land()``: the FC's touchdown detector runs
+   in LAND, not in offboard, so a descent streamed to the ground never disarmed.
 
 A second fault is reported the same way even when it is not survivable; it never moves the
 FC's motor-loss mode off the rotor it already gave up.
@@ -81,6 +84,9 @@ class FdiComponent:
         self._vel: np.ndarray | None = None
         self._next_target_s = 0.0
         self._want_offboard_s: float | None = None
+        self._four_rotor_landing = False  # the route in offboard, then the FC's LAND
+        self._land_cmd_s: float | None = None  # next NAV_LAND send (None: not yet / acked)
+        self._land_acked = False
 
     def step(self, now_s: float, inbox: Sequence[Any]) -> list[Any]:
         """Run the detector on what the FC sent; report, command and steer."""
@@ -95,6 +101,9 @@ class FdiComponent:
                 self._vel = np.array([msg.vx, msg.vy, msg.vz])
             elif kind == "COMMAND_ACK" and msg.command == self._mav.VEG_CMD_DO_MOTOR_LOSS:
                 self._pending_cmd = None
+            elif (kind == "COMMAND_ACK" and msg.command == self._mav.MAV_CMD_NAV_LAND
+                  and msg.result == self._mav.MAV_RESULT_ACCEPTED):
+                self._land_acked, self._land_cmd_s = True, None
             for iv in self.collator.feed(msg):
                 new += self.detector.update(iv)
         for rep in new:
@@ -115,7 +124,15 @@ class FdiComponent:
             self._want_offboard_s = None  # four rotors left: fly the route in offboard mode
             out.append(self._mav.MAVLink_command_long_message(
                 1, 1, self._mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0))
-        if self.landing is not None and now_s >= self._next_target_s and self.collator.armed:
+        if (self._four_rotor_landing and not self._land_acked and self._land_cmd_s is None
+                and self.landing is not None and self.landing.descending(now_s)):
+            self._land_cmd_s = now_s  # over the zone: the FC's LAND mode takes the descent
+        if self._land_cmd_s is not None and now_s >= self._land_cmd_s and self.collator.armed:
+            self._land_cmd_s = now_s + 0.5
+            out.append(self._mav.MAVLink_command_long_message(
+                1, 1, self._mav.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0))
+        if (self.landing is not None and not self._land_acked and now_s >= self._next_target_s
+                and self.collator.armed):
             self._next_target_s = now_s + 0.05
             pos, vel = self.landing.target(now_s)
             out.append(self._mav.MAVLink_set_position_target_local_ned_message(
@@ -164,4 +181,5 @@ class FdiComponent:
                 MAV_SEVERITY_CRITICAL, b"FDI: no landing zones, descending in place", 0, 0))
         if not ml_mode and self.landing is not None:
             self._want_offboard_s = now_s + 0.1  # after the first targets: the FC asks for a stream
+            self._four_rotor_landing = True
         return out

@@ -207,6 +207,10 @@ class EmergencyLanding:
             return self.total_m - 0.5 * a * tt * tt, a * tt
         return self.total_m, 0.0
 
+    def descending(self, now_s: float) -> bool:
+        """Whether the profile is past its route, in the descent over the zone."""
+        return now_s - self.t0 >= self.t_cruise_end
+
     def target(self, now_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Position target (NED) and velocity feed-forward at ``now_s``."""
         t = now_s - self.t0

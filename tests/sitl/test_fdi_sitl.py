@@ -112,6 +112,29 @@ def test_fdi_component_reports_commands_and_lands_on_the_zone():
     assert np.hypot(p[0] - 2.0, p[1] + 1.0) <= 0.3
 
 
+def test_a_partial_loss_is_flown_to_the_zone_on_four_rotors_and_landed_by_the_fc():
+    """A loss below motor_loss_from keeps four-rotor control: the route in offboard mode,
+    then the FC's own LAND mode for the descent, whose touchdown detector disarms (in
+    offboard nothing would: the demo hovered on the ground until its timeout)."""
+    from companion.fdi.component import FdiComponent
+    from companion.fdi.emergency import LandingZone
+
+    sim = Lockstep(LockstepConfig(seed=12, wind_m_s=1.0))
+    faults_bench._take_off(sim)
+    comp = FdiComponent(faults_bench.RotorModel.from_airframe(sim.af),
+                        zones=[LandingZone("pad", 1.5, 1.0)])
+    _run_component(sim, comp, 2.0)
+    sim.vehicle.rotors.faults.thrust_scale[2] = 0.7
+    sent = _run_component(sim, comp, 40.0)
+    assert [r.motor for r in comp.reports] == [2]
+    commands = [m.command for m in sent if m.get_type() == "COMMAND_LONG"]
+    assert sim.mav.VEG_CMD_DO_MOTOR_LOSS not in commands  # four rotors kept
+    assert sim.mav.MAV_CMD_DO_SET_MODE in commands and sim.mav.MAV_CMD_NAV_LAND in commands
+    assert not sim.fw.debug().armed  # touched down and disarmed
+    p = sim.vehicle.state.pos_m
+    assert np.hypot(p[0] - 1.5, p[1] - 1.0) <= 0.3 and p[2] > -0.05
+
+
 def _flight_with_faults(sim: Lockstep, comp, faults: list[tuple], seconds: float) -> dict:
     """Step ``comp`` at 50 Hz; inject each (predicate, rotor, thrust left) when its predicate
     on the sim first holds; stop at disarm. Returns touchdown speed and tilt."""
