@@ -76,6 +76,8 @@ class ReferenceVehicle:
         """Ideal accelerometer reading."""
         return self.body.specific_force_body()
 
+    imu_specific_force_body = specific_force_body  # flat ground, landing by clamping: no impulses
+
     def electrical_current_a(self, voltage_v: float) -> float:
         """Battery current drawn by the motors: sum(km w^3) / (eta V)."""
         r = self.rotors
@@ -226,7 +228,7 @@ class Lockstep:
 
     def _firmware_step(self) -> None:
         s = self.vehicle.state
-        imu = self.imu.read(s.rate_rad_s, self.vehicle.specific_force_body())
+        imu = self.imu.read(s.rate_rad_s, self.vehicle.imu_specific_force_body())
         if self.step_count % (PHYSICS_HZ // BARO_HZ) == 0:
             self._last_baro_pa = self.baro.read(float(s.pos_m[2]))
             baro_new = True

@@ -90,8 +90,11 @@ class PybulletVehicle:
         self._drag_flu = (0.0, 0.0, 0.0)
         self._damp_flu = (0.0, 0.0, 0.0)
         self._in_contact = False
+        self._imu_window_s = 0.0  # state-read time since the last IMU sample
         self._read_state(0.001)
         self._acc = (0.0, 0.0, 0.0)
+        self._imu_vel = self._vel  # velocity (ENU) at the last IMU sample
+        self._imu_window_s = 0.0
 
     @property
     def state(self) -> BodyState:
@@ -107,6 +110,7 @@ class PybulletVehicle:
         vel, self._ang = pb.getBaseVelocity(self.body_id, physicsClientId=c)
         self._acc = tuple((v - p) / dt for v, p in zip(vel, self._vel, strict=True))
         self._vel = vel
+        self._imu_window_s += dt
         self._dirty = True
 
     def _convert(self) -> None:
@@ -199,9 +203,26 @@ class PybulletVehicle:
         self._in_contact = touching
 
     def specific_force_body(self) -> np.ndarray:
-        """What an ideal accelerometer reads: R^T (a - g e3) (contacts included)."""
+        """What an ideal accelerometer reads: R^T (a - g e3) (contacts included), a over the
+        last state read (5 ms)."""
         s = self.state
         return quat_to_rot(s.q).T @ (s.acc_m_s2 - np.array([0.0, 0.0, self.af.gravity_m_s2]))
+
+    def imu_specific_force_body(self) -> np.ndarray:
+        """The accelerometer sample the FC reads: R^T (a - g e3) with a the mean acceleration
+        since the previous sample, the velocity change over the FC's period. The MPU-9250
+        low-passes its 1 kHz samples (DLPF 92 Hz, hal/avr/sensors.c), so what happens between
+        two FC reads is in the next one; a point sample of the last 5 ms missed a touchdown's
+        1-2 ms impulse whole, and VIO, integrating the IMU, went on descending through the
+        floor at 0.5 m/s (``veg demo --nav vio``). The attitude is the current one: it turns
+        by < 1 deg in a 10 ms period."""
+        s = self.state
+        if self._imu_window_s <= 0.0:
+            return self.specific_force_body()
+        dv = frames.enu_to_ned(np.subtract(self._vel, self._imu_vel))
+        self._imu_vel, acc = self._vel, dv / self._imu_window_s
+        self._imu_window_s = 0.0
+        return quat_to_rot(s.q).T @ (acc - np.array([0.0, 0.0, self.af.gravity_m_s2]))
 
     def electrical_current_a(self, voltage_v: float) -> float:
         """Battery current drawn by the motors: sum(km w^3) / (eta V)."""

@@ -42,6 +42,29 @@ def test_free_fall_matches_g():
     assert dz == pytest.approx(0.5 * g * t**2, rel=0.05)  # and close to the drag-free drop
 
 
+def test_the_accelerometer_samples_integrate_to_the_velocity_change_touchdown_included():
+    """The FC reads the IMU every 10 ms; a touchdown stops the body within 1-2 ms. The
+    samples are means over the period (the MPU-9250's low-pass), so they integrate to the
+    velocity change: dropped from rest to rest, to ~0 (a point sample of the last 5 ms
+    missed the impact and integrated to the free-fall speed, ~2.4 m/s)."""
+    from sitl.rigid_body import quat_to_rot
+
+    sim = _pb(seed=3, initial_state=BodyState(pos_m=np.array([0.0, 0.0, -0.3])), mocap=False)
+    read = sim.imu.read
+    dv = np.zeros(3)
+
+    def integrate(rate, f_body):
+        nonlocal dv
+        r = quat_to_rot(sim.vehicle.state.q)
+        dv += (r @ np.asarray(f_body) + np.array([0.0, 0.0, sim.af.gravity_m_s2])) * 0.01
+        return read(rate, f_body)
+
+    sim.imu.read = integrate
+    sim.run(1.0)  # falls 0.3 m (0.25 s) and lies still on the ground
+    assert abs(sim.vehicle.state.vel_m_s[2]) < 0.05
+    assert abs(dv[2]) < 0.15, dv
+
+
 @pytest.mark.parametrize(("rotor", "sign"), [(0, -1), (1, -1), (2, +1), (3, +1)])
 def test_lost_rotor_yaws_the_way_its_missing_drag_torque_implies(rotor, sign):
     """Rotors 0/1 spin CCW and push the body +yaw (FRD); losing one leaves the CW pair's
