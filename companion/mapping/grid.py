@@ -71,8 +71,13 @@ class OccupancyGrid:
         rows, cols = self.logodds.shape
         return 0 <= row < rows and 0 <= col < cols
 
-    def update(self, points_ned: np.ndarray, camera_ned: tuple[float, float, float]) -> int:
+    def update(self, points_ned: np.ndarray, camera_ned: tuple[float, float, float],
+               free_ends_ned: np.ndarray | None = None) -> int:
         """Fuse one set of map points seen from ``camera_ned``; returns the hits used.
+        ``free_ends_ned``: ends of rays that are free space only (no hit at the end: a
+        landmark whose depth is uncertain, the ray cut short of it); weaker evidence than
+        a point's own ray, they clear only cells with no hit yet (a ray to a point placed
+        too far went through walls seen once and erased them).
 
         Every ray clears the cells it crosses; only points inside the height band are hits
         (floor and ceiling points carve free space but no walls). A hit is placed half a
@@ -108,6 +113,16 @@ class OccupancyGrid:
             if in_band:
                 hit[r, c] = True
                 used += 1
+        if free_ends_ned is not None:  # weaker evidence: it never clears a hit
+            free = np.zeros(self.logodds.shape, dtype=bool)
+            for n, e, _ in np.asarray(free_ends_ned, dtype=float).reshape(-1, 3):
+                if not (math.isfinite(n) and math.isfinite(e)):
+                    continue
+                r, c = self.cell(n, e)
+                rr, cc = raster_line(cam[0], cam[1], r, c)
+                keep = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
+                free[rr[:-1][keep[:-1]], cc[:-1][keep[:-1]]] = True
+            miss |= free & (self.logodds <= 0.0)
         miss &= ~hit
         self.logodds[miss] = np.maximum(self.logodds[miss] + L_MISS, L_MIN)
         self.logodds[hit] = np.minimum(self.logodds[hit] + L_HIT, L_MAX)

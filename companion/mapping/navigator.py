@@ -99,9 +99,10 @@ class Navigator:
         self._checked_version = 0  # map version the path was last checked against
 
     # ---- map ----
-    def update_map(self, points_ned: np.ndarray, camera_ned: tuple[float, float, float]) -> int:
-        """Fuse map points into the grid (see OccupancyGrid.update)."""
-        used = self.grid.update(points_ned, camera_ned)
+    def update_map(self, points_ned: np.ndarray, camera_ned: tuple[float, float, float],
+                   free_ends_ned: np.ndarray | None = None) -> int:
+        """Fuse map points (and free rays) into the grid (see OccupancyGrid.update)."""
+        used = self.grid.update(points_ned, camera_ned, free_ends_ned)
         self.map_version += 1
         return used
 

@@ -105,6 +105,23 @@ class _Track:
     key: int | None = None  # landmark symbol once triangulated
 
 
+def depth_sigma_m(point: np.ndarray, centres, ray_sigma_rad: float) -> float:
+    """Depth uncertainty [m] of a point seen from camera ``centres`` (oldest first), along
+    the ray of the last: ``d sigma / sin theta``, theta the widest angle between its rays and
+    sigma the angular noise of one ray (two-view triangulation; the stereo rule sigma_Z =
+    Z^2 sigma_px / (f B) with B = Z theta). Seen along the direction of flight a point has
+    almost no parallax and its depth is anywhere on the ray: in the map such a point is a
+    wall in the middle of a corridor. inf with fewer than two views."""
+    if len(centres) < 2:
+        return math.inf
+    rays = np.asarray(point, float) - np.asarray(centres, float)
+    dist = np.linalg.norm(rays, axis=1)
+    rays /= np.maximum(dist[:, None], 1e-9)
+    cos_min = float(np.clip((rays @ rays.T).min(), -1.0, 1.0))
+    sin_widest = math.sqrt(max(0.0, 1.0 - cos_min * cos_min))
+    return float(dist[-1]) * ray_sigma_rad / max(sin_widest, 1e-9)
+
+
 class VioBackend:
     """Feed IMU samples and tracked frames in time order; read states out."""
 
@@ -459,6 +476,20 @@ class VioBackend:
                 out.append(np.asarray(self.estimate.atPoint3(tr.key), float))
                 tids.append(tid)
         return np.asarray(out, dtype=float).reshape(-1, 3), tids
+
+    def depth_sigmas_m(self, tids, points: np.ndarray, ray_sigma_px: float = 1.0) -> np.ndarray:
+        """Depth uncertainty [m] of each track's landmark at ``points`` along the ray of its
+        latest view (:meth:`_depth_sigma_m`; inf for a track not held)."""
+        return np.array([self._depth_sigma_m(self._tracks[t], np.asarray(p, float), ray_sigma_px)
+                         if t in self._tracks else math.inf
+                         for t, p in zip(tids, points, strict=True)], dtype=float)
+
+    def _depth_sigma_m(self, tr: _Track, pt: np.ndarray, ray_sigma_px: float) -> float:
+        """:func:`depth_sigma_m` of a landmark from the keyframes of its track still held."""
+        centres = [np.asarray(self.estimate.atPose3(X(k)).compose(self.body_P_cam)
+                              .translation(), float)
+                   for k, _ in tr.obs if self.estimate.exists(X(k))]
+        return depth_sigma_m(pt, centres, ray_sigma_px / self.K.fx())
 
     def observations(self, tids) -> np.ndarray:
         """Keyframes each of these tracks' landmarks was seen in (0 for a track not held)."""

@@ -28,6 +28,7 @@ next target, in map coordinates, then puts it right.)
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -38,6 +39,11 @@ from companion.vio.sources import Frame, to_grey
 
 MAP_MIN_OBS = 5  # landmarks seen in this many keyframes go to the map: the rest are too
 # poorly triangulated and would put walls in the corridors
+MAP_DEPTH_SIGMA_M = 0.15  # ... and only those whose depth the baseline of their views fixes
+# within 1.5 cells (VioBackend._depth_sigma_m): a point ahead along the flight has none
+MAP_RAY_SIGMA_PX = 1.0  # the angular noise of one ray for that figure (KLT, rendering)
+MAP_FREE_SIGMAS = 2.0  # the others' rays are free space up to this many sigmas short of them
+MAP_FREE_MIN_M = 0.3  # (when that leaves this much of the ray)
 DB_MIN_OBS = 3  # landmarks seen in this many keyframes go to the relocalisation database
 SUSPECT_AFTER_OK_S = 3.0  # an estimate stays suspect this long after tracking is ok again
 QUERY_PERIOD_S = 0.3  # at most one database query this often (a query costs ~40 ms at
@@ -73,6 +79,8 @@ class VioOutput:
     map_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # new, world NED
     map_point_obs: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # the
     # keyframes each was seen in so far (>= MAP_MIN_OBS)
+    free_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # ends of rays
+    # that are free space (landmarks too uncertain in depth for the map), world NED
     camera_ned: np.ndarray | None = None  # camera centre at a keyframe (rays for the map)
     relocalised: RelocEvent | None = None  # a place recognised in this frame
 
@@ -89,7 +97,8 @@ class VioEstimator:
     origin_ned, origin_yaw_rad
         Where the vehicle starts (home) and its heading.
     map_points
-        Hand new well-observed landmarks out with each keyframe (for the map).
+        Hand new well-observed landmarks out with each keyframe (for the map), and the
+        free rays of those too uncertain in depth for it.
     relocalise
         Keep a keyframe database and relocalise against it (see the module notes).
     """
@@ -109,6 +118,7 @@ class VioEstimator:
         self.database = KeyframeDatabase(calib) if relocalise else None
         self.map_points = map_points
         self._mapped: set[int] = set()  # landmarks already handed to the map (once each)
+        self._carved: set[int] = set()  # landmarks whose ray went to the map as free space
         self._keyframes = 0
         self._suspect_since: float | None = None
         self._ok_since: float | None = None
@@ -153,12 +163,37 @@ class VioEstimator:
         if self.map_points and tf.keyframe and state.tracking != "lost":
             new_ids = set(tf.ids.tolist()) - self._mapped
             pts, ids = self.backend.landmarks_with_ids(new_ids, min_obs=MAP_MIN_OBS)
-            self._mapped |= set(ids)
-            out.map_points = pts
-            out.map_point_obs = self.backend.observations(ids)
             r_wb = Rotation.from_quat(state.q, scalar_first=True)
-            out.camera_ned = state.pos + r_wb.apply(self.calib.t_body_cam)
+            out.camera_ned = cam = state.pos + r_wb.apply(self.calib.t_body_cam)
+            sigma = self.backend.depth_sigmas_m(ids, pts, MAP_RAY_SIGMA_PX)
+            good = sigma <= MAP_DEPTH_SIGMA_M
+            kept = [t for t, g in zip(ids, good, strict=True) if g]
+            self._mapped |= set(kept)
+            out.map_points = pts[good]
+            out.map_point_obs = self.backend.observations(kept)
+            out.free_points = self._free_ray_ends(cam, pts[~good], sigma[~good],
+                                                  [t for t, g in zip(ids, good, strict=True)
+                                                   if not g])
         return out
+
+    def _free_ray_ends(self, cam: np.ndarray, pts: np.ndarray, sigma: np.ndarray,
+                       tids: list[int]) -> np.ndarray:
+        """Where the rays to landmarks whose depth is not known well enough for the map
+        stop being free: ``MAP_FREE_SIGMAS`` sigmas short of the point, once per landmark
+        (it may go to the map later, when its baseline has grown). Their rays are most of
+        the free-space evidence down a corridor: without them the map kept stray hits
+        that closed passages (``veg bench maze --nav vio``)."""
+        ends = []
+        for p, s, t in zip(pts, sigma, tids, strict=True):
+            if t in self._carved:
+                continue
+            self._carved.add(t)
+            v = p - cam
+            d = float(np.linalg.norm(v))
+            keep = d - MAP_FREE_SIGMAS * float(s)
+            if math.isfinite(keep) and keep > MAP_FREE_MIN_M:
+                ends.append(cam + v * (keep / d))
+        return np.asarray(ends, dtype=float).reshape(-1, 3)
 
     def _gate_m(self, t_s: float) -> float:
         """How far the estimate may have drifted since it became suspect [m]."""

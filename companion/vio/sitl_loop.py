@@ -118,8 +118,8 @@ class SitlVio:
             self.error_times_s.append(self.sim.t_s)
         if self.navigator is not None and o.camera_ned is not None:
             self.navigator.grid.mark_free(o.state.pos[0], o.state.pos[1], VEHICLE_RADIUS_M)
-            if len(o.map_points):
-                self.navigator.update_map(o.map_points, tuple(o.camera_ned))
+            if len(o.map_points) or len(o.free_points):
+                self.navigator.update_map(o.map_points, tuple(o.camera_ned), o.free_points)
 
     def __call__(self, sim) -> None:
         inbox = sim.messages[self._seen:]

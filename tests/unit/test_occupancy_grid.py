@@ -83,6 +83,22 @@ def test_a_spurious_point_is_cleared_by_later_rays_and_a_wall_seen_once_is_kept(
     assert grid.occupied()[wr, wc]
 
 
+def test_free_rays_carve_unseen_space_but_never_clear_a_hit():
+    grid = OccupancyGrid(GridSpec(size_m=(6.0, 6.0)))
+    cam = (0.5, 3.0, -1.0)
+    grid.update(np.array([[3.0, 3.0, -1.0]]), cam)  # a wall seen once, on the ray below
+    r, c = grid.cell(3.0, 3.0)
+    before = grid.logodds[r, c]
+    for _ in range(5):  # a point of uncertain depth beyond it: its ray, cut short, is free
+        grid.update(np.zeros((0, 3)), cam, free_ends_ned=np.array([[5.0, 3.0, -1.0]]))
+    assert grid.logodds[r, c] == before and grid.occupied()[r, c]
+    fr, fc = grid.cell(2.0, 3.0)
+    er, ec = grid.cell(5.0, 3.0)
+    assert grid.known()[fr, fc] and not grid.occupied()[fr, fc]  # unseen before: now free
+    assert not grid.occupied()[er, ec] and not grid.known()[er, ec]  # no hit at the end
+    grid.update(np.zeros((0, 3)), cam, free_ends_ned=np.array([[np.nan, 3.0, -1.0]]))
+
+
 def test_floor_and_ceiling_points_are_not_walls_and_bad_points_are_skipped():
     grid = OccupancyGrid(GridSpec(size_m=(4.0, 4.0)))
     used = grid.update(np.array([[2.0, 2.0, 0.0], [2.0, 1.0, -3.5], [np.nan, 1.0, -1.0],

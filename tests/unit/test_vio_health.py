@@ -5,6 +5,7 @@ tracks to show the rest: a black frame is no evidence)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from companion.vio.backend import VioBackend
 from companion.vio.calibration import sitl_calibration
@@ -46,3 +47,22 @@ def test_health_states_and_reset_counter(monkeypatch):
     _at_rest(vio, 2.6, 3.8)
     s = vio.add_frame(_frame(3.8))
     assert s.tracking == "init" and s.reset_counter == 1  # lost only for a second
+
+
+def test_depth_sigma_is_small_with_baseline_across_the_ray_and_large_along_it():
+    """The map takes only landmarks whose depth the views determine (estimator's
+    MAP_DEPTH_SIGMA_M): a point 2 m to the side of a 0.5 m pass is known to centimetres, one
+    straight ahead of the same pass is not known at all."""
+    import math
+
+    from companion.vio.backend import depth_sigma_m
+
+    sigma = 1.0 / 250.0  # one pixel at f = 250 px
+    pass_m = np.array([[0.0, 0.0, 0.0], [0.25, 0.0, 0.0], [0.5, 0.0, 0.0]])
+    side = depth_sigma_m(np.array([0.25, 2.0, 0.0]), pass_m, sigma)
+    theta = 2 * math.atan(0.25 / 2.0)  # the widest angle: from the two ends of the pass
+    assert side == pytest.approx(math.hypot(0.25, 2.0) * sigma / math.sin(theta), rel=1e-6)
+    assert side < 0.05
+    ahead = depth_sigma_m(np.array([3.0, 0.01, 0.0]), pass_m, sigma)
+    assert ahead > 1.0
+    assert depth_sigma_m(np.array([1.0, 1.0, 0.0]), pass_m[:1], sigma) == math.inf
