@@ -1,13 +1,13 @@
 """VIO in the SITL loop: the companion's VIO component (companion.vio.component) on the
-simulator's camera, in lockstep. Used by companion.vio.closed_loop (``veg bench vio``) and
-``veg demo --nav vio``; not yet by the maze bench.
+simulator's camera, in lockstep. Used by companion.vio.closed_loop (``veg bench vio``),
+``veg demo --nav vio`` and ``veg bench maze --nav vio``.
 
-Status (this 2-core VM, 320 x 240): ``veg demo --nav vio`` flies the maze survey (seed 0)
-on VIO alone, no contact, ATE 0.22 m; the map needs two hits per wall
-(``OccupancyGrid(occupied_logodds=1.2)``), else a stray VIO point closes the long corridor.
-The hall and field surveys do not finish: VIO degrades long enough that its covariance
-passes the FC's gate and the FC's vision-lost failsafe lands the vehicle. Not built:
-relocalisation.
+Status (this 2-core VM, 320 x 240, commit 3690178): ``veg demo --nav vio`` flies the maze
+survey (seed 0) on VIO alone, no collision, ATE 0.19 m; other mazes, the hall and the field
+do not reliably finish (README, "veg demo"). The map needs two hits per wall
+(``OccupancyGrid(occupied_logodds=1.2)``) and takes only landmarks whose depth their views
+fix (companion.vio.estimator MAP_DEPTH_SIGMA_M; the others' rays are free space), else a
+stray VIO point closes a corridor or pushes the path into a wall.
 
 Camera frames rendered at the true pose, the FC's HIGHRES_IMU in,
 VISION_POSITION_ESTIMATE out to the FC, VIO landmarks out to the map. No ground truth
