@@ -125,6 +125,7 @@ class FdiComponent:
             out.append(self._mav.MAVLink_command_long_message(
                 1, 1, self._mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0))
         if (self._four_rotor_landing and not self._land_acked and self._land_cmd_s is None
+                and self._want_offboard_s is None  # after the offboard switch, never before
                 and self.landing is not None and self.landing.descending(now_s)):
             self._land_cmd_s = now_s  # over the zone: the FC's LAND mode takes the descent
         if self._land_cmd_s is not None and now_s >= self._land_cmd_s and self.collator.armed:

@@ -112,18 +112,24 @@ def test_fdi_component_reports_commands_and_lands_on_the_zone():
     assert np.hypot(p[0] - 2.0, p[1] + 1.0) <= 0.3
 
 
-def test_a_partial_loss_is_flown_to_the_zone_on_four_rotors_and_landed_by_the_fc():
+@pytest.mark.parametrize("planner", [None, lambda start, goal: None],
+                         ids=["to the zone", "no route: here"])
+def test_a_partial_loss_is_flown_to_the_zone_on_four_rotors_and_landed_by_the_fc(planner):
     """A loss below motor_loss_from keeps four-rotor control: the route in offboard mode,
     then the FC's own LAND mode for the descent, whose touchdown detector disarms (in
-    offboard nothing would: the demo hovered on the ground until its timeout)."""
+    offboard nothing would: the demo hovered on the ground until its timeout). With no
+    route the descent starts at once: LAND must still come after the offboard switch (sent
+    before it, the switch undid it and the vehicle hovered in HOLD)."""
     from companion.fdi.component import FdiComponent
     from companion.fdi.emergency import LandingZone
 
     sim = Lockstep(LockstepConfig(seed=12, wind_m_s=1.0))
     faults_bench._take_off(sim)
     comp = FdiComponent(faults_bench.RotorModel.from_airframe(sim.af),
-                        zones=[LandingZone("pad", 1.5, 1.0)])
+                        zones=[LandingZone("pad", 1.5, 1.0)],
+                        planner=planner or faults_bench.straight_route)
     _run_component(sim, comp, 2.0)
+    here = sim.vehicle.state.pos_m.copy()
     sim.vehicle.rotors.faults.thrust_scale[2] = 0.7
     sent = _run_component(sim, comp, 40.0)
     assert [r.motor for r in comp.reports] == [2]
@@ -132,7 +138,8 @@ def test_a_partial_loss_is_flown_to_the_zone_on_four_rotors_and_landed_by_the_fc
     assert sim.mav.MAV_CMD_DO_SET_MODE in commands and sim.mav.MAV_CMD_NAV_LAND in commands
     assert not sim.fw.debug().armed  # touched down and disarmed
     p = sim.vehicle.state.pos_m
-    assert np.hypot(p[0] - 1.5, p[1] - 1.0) <= 0.3 and p[2] > -0.05
+    zone = (1.5, 1.0) if planner is None else here[:2]  # no route: where it was
+    assert np.hypot(p[0] - zone[0], p[1] - zone[1]) <= 0.3 and p[2] > -0.05
 
 
 def _flight_with_faults(sim: Lockstep, comp, faults: list[tuple], seconds: float) -> dict:
