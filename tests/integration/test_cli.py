@@ -300,7 +300,11 @@ def test_demo_with_a_rotor_fault_runs_the_emergency_path(tmp_path):
     (fault,) = doc["faults"]  # exactly the injected one: no second, false, report
     assert fault["rotor_reported"] == 3 and fault["detection_s"] <= 0.1
     assert fault["thrust_loss_est"] > 0.8  # a total loss, refined after the alarm
-    assert doc["landing_zone"] == "goal" and doc["landing_offset_m"] <= 0.3
+    # the goal zone when a route there runs through space the map has seen free at the
+    # fault, else where the vehicle is ("no zone reachable"): which, depends on how much of
+    # the last corridor the camera has seen by 26 s (runs that differ by 0.3 mm at 22 s
+    # turned different ways at 23 s); the routing itself: tests/sitl/test_fdi_sitl.py
+    assert doc["landing_zone"] in ("goal", "here") and doc["landing_offset_m"] <= 0.3
     assert doc["collisions"] == 0
 
 
