@@ -91,7 +91,6 @@ class OccupancyGrid:
         cam = self.cell(camera_ned[0], camera_ned[1])
         miss = np.zeros(self.logodds.shape, dtype=bool)
         hit = np.zeros(self.logodds.shape, dtype=bool)
-        rows, cols = self.logodds.shape
         used = 0
         push = 0.5 * self.spec.cell_m
         for n, e, d in pts:
@@ -103,10 +102,8 @@ class OccupancyGrid:
                 k = push / max(math.hypot(dn, de), 1e-9)
                 n, e = n + k * dn, e + k * de
             r, c = self.cell(n, e)
-            rr, cc = raster_line(cam[0], cam[1], r, c)
-            keep = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
             # the ray's cells before the end point are free; the end point is the landmark
-            miss[rr[:-1][keep[:-1]], cc[:-1][keep[:-1]]] = True
+            miss[self._ray_before(cam, r, c)] = True
             if not self.inside(r, c):
                 self.outside += 1
                 continue
@@ -118,15 +115,20 @@ class OccupancyGrid:
             for n, e, _ in np.asarray(free_ends_ned, dtype=float).reshape(-1, 3):
                 if not (math.isfinite(n) and math.isfinite(e)):
                     continue
-                r, c = self.cell(n, e)
-                rr, cc = raster_line(cam[0], cam[1], r, c)
-                keep = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
-                free[rr[:-1][keep[:-1]], cc[:-1][keep[:-1]]] = True
+                free[self._ray_before(cam, *self.cell(n, e))] = True
             miss |= free & (self.logodds <= 0.0)
         miss &= ~hit
         self.logodds[miss] = np.maximum(self.logodds[miss] + L_MISS, L_MIN)
         self.logodds[hit] = np.minimum(self.logodds[hit] + L_HIT, L_MAX)
         return used
+
+    def _ray_before(self, cam: tuple[int, int], r: int, c: int) -> tuple[np.ndarray, np.ndarray]:
+        """The cells of the ray from ``cam`` to (r, c) before (r, c), inside the grid."""
+        rows, cols = self.logodds.shape
+        rr, cc = raster_line(cam[0], cam[1], r, c)
+        rr, cc = rr[:-1], cc[:-1]
+        keep = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
+        return rr[keep], cc[keep]
 
     def mark_free(self, n_m: float, e_m: float, radius_m: float) -> None:
         """Free-space evidence for a disc: where the vehicle is, nothing else is (the camera

@@ -167,13 +167,12 @@ class VioEstimator:
             out.camera_ned = cam = state.pos + r_wb.apply(self.calib.t_body_cam)
             sigma = self.backend.depth_sigmas_m(ids, pts, MAP_RAY_SIGMA_PX)
             good = sigma <= MAP_DEPTH_SIGMA_M
-            kept = [t for t, g in zip(ids, good, strict=True) if g]
-            self._mapped |= set(kept)
+            tids = np.asarray(ids, dtype=np.int64)
+            self._mapped |= set(tids[good].tolist())
             out.map_points = pts[good]
-            out.map_point_obs = self.backend.observations(kept)
+            out.map_point_obs = self.backend.observations(tids[good].tolist())
             out.free_points = self._free_ray_ends(cam, pts[~good], sigma[~good],
-                                                  [t for t, g in zip(ids, good, strict=True)
-                                                   if not g])
+                                                  tids[~good].tolist())
         return out
 
     def _free_ray_ends(self, cam: np.ndarray, pts: np.ndarray, sigma: np.ndarray,
