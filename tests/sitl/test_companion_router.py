@@ -48,8 +48,12 @@ def test_gcs_sees_one_vehicle_through_the_companion(tmp_path):
         assert {(1, 1), (1, 191), (1, 197), (1, 100)} <= seen
         home = gcs.recv_match(type="HOME_POSITION", blocking=True, timeout=5)
         assert home is not None and home.get_srcComponent() == 191  # GPS-free: a map anchor
-        gcs.mav.param_request_read_send(1, 1, b"ATT_CTRL", -1)
-        pv = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=5)
+        pv = None
+        for _ in range(3):  # a GCS asks again when an answer is lost on the UDP link
+            gcs.mav.param_request_read_send(1, 1, b"ATT_CTRL", -1)
+            pv = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
+            if pv is not None:
+                break
         assert pv is not None and pv.param_id == "ATT_CTRL" and pv.get_srcComponent() == 1
     finally:
         comp.terminate()
@@ -109,14 +113,28 @@ def test_pymavlink_lists_and_sets_params_of_the_fc_and_the_companion(tmp_path):
                             cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
     def listing(compid):
+        """PARAM_REQUEST_LIST, then, as a GCS does (MAVLink parameter protocol), the
+        indexes lost on the way asked for one by one."""
+        names, seen, count = {}, set(), None
+
+        def collect(seconds):
+            nonlocal count
+            deadline = time.monotonic() + seconds
+            while time.monotonic() < deadline and (count is None or len(seen) < count):
+                m = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+                if m and m.get_srcComponent() == compid:
+                    names[m.param_id] = m.param_value
+                    seen.add(m.param_index)
+                    count = m.param_count
+
         gcs.mav.param_request_list_send(1, compid)
-        names, deadline = {}, time.monotonic() + 8
-        while time.monotonic() < deadline:
-            m = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
-            if m and m.get_srcComponent() == compid:
-                names[m.param_id] = m.param_value
-                if len(names) == m.param_count:
-                    break
+        collect(8)
+        for _ in range(3):
+            if count is None or len(seen) == count:
+                break
+            for i in sorted(set(range(count)) - seen):
+                gcs.mav.param_request_read_send(1, compid, b"", i)
+            collect(3)
         return names
 
     def set_param(compid, name, value):
