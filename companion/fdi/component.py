@@ -84,7 +84,6 @@ class FdiComponent:
         self._vel: np.ndarray | None = None
         self._next_target_s = 0.0
         self._want_offboard_s: float | None = None
-        self._four_rotor_landing = False  # the route in offboard, then the FC's LAND
         self._land_cmd_s: float | None = None  # next NAV_LAND send (None: not yet / acked)
         self._land_acked = False
 
@@ -124,7 +123,8 @@ class FdiComponent:
             self._want_offboard_s = None  # four rotors left: fly the route in offboard mode
             out.append(self._mav.MAVLink_command_long_message(
                 1, 1, self._mav.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0))
-        if (self._four_rotor_landing and not self._land_acked and self._land_cmd_s is None
+        four_rotors = self._ml_motor is None  # the route in offboard, then the FC's LAND
+        if (four_rotors and not self._land_acked and self._land_cmd_s is None
                 and self._want_offboard_s is None  # after the offboard switch, never before
                 and self.landing is not None and self.landing.descending(now_s)):
             self._land_cmd_s = now_s  # over the zone: the FC's LAND mode takes the descent
@@ -182,5 +182,4 @@ class FdiComponent:
                 MAV_SEVERITY_CRITICAL, b"FDI: no landing zones, descending in place", 0, 0))
         if not ml_mode and self.landing is not None:
             self._want_offboard_s = now_s + 0.1  # after the first targets: the FC asks for a stream
-            self._four_rotor_landing = True
         return out
