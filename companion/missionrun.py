@@ -150,8 +150,9 @@ def polyline_distances(points: np.ndarray, line: np.ndarray) -> np.ndarray:
 
 
 def plot_flight(path: Path, world, log, planned: np.ndarray, grid=None, commanded=None,
-                title: str = "top view of the maze") -> Path:
-    """Top view (true walls, the map built in flight, waypoints, setpoints, flown) and altitude."""
+                title: str = "top view of the maze", collisions=None) -> Path:
+    """Top view (true walls, the map built in flight, waypoints, setpoints, flown, collision
+    points: (north, east) pairs) and altitude."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -174,6 +175,9 @@ def plot_flight(path: Path, world, log, planned: np.ndarray, grid=None, commande
         ax1.plot(commanded[:, 1], commanded[:, 0], "g-", lw=0.8, label="planned (setpoints)")
     for pad in world.pads:
         ax1.plot(pad.center[1], pad.center[0], "s", color="orange", ms=6)
+    if collisions is not None and len(collisions):
+        c = np.asarray(collisions, dtype=float).reshape(-1, 2)
+        ax1.plot(c[:, 1], c[:, 0], "kx", ms=8, mew=2, label="collision")
     ax1.set_xlabel("east [m]")
     ax1.set_ylabel("north [m]")
     ax1.set_title(title)

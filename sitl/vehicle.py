@@ -80,6 +80,8 @@ class PybulletVehicle:
         self.ext_torque_b = np.zeros(3)  # FRD
         self.hard_contacts = 0
         self.collisions = 0
+        # one entry per collision: (NED point of contact on the other body, its body id)
+        self.collision_log: list[tuple[np.ndarray, int]] = []
         self._ground_ids = {getattr(self, "ground_id", -2)} | set(
             getattr(world, "ground_ids", ()) if world is not None else ()
         )
@@ -196,8 +198,12 @@ class PybulletVehicle:
         pts = pb.getContactPoints(bodyA=self.body_id, physicsClientId=self.client)
         touching = bool(pts)
         if touching and not self._in_contact:
-            if any(p[2] not in self._ground_ids for p in pts):
+            hits = [p for p in pts if p[2] not in self._ground_ids]
+            if hits:
                 self.collisions += 1
+                # contact point tuple: [2] body B, [6] position on B (world, ENU)
+                self.collision_log.append((frames.enu_to_ned(np.asarray(hits[0][6])),
+                                           int(hits[0][2])))
             if vz_before > HARD_CONTACT_M_S:
                 self.hard_contacts += 1
         self._in_contact = touching

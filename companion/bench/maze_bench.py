@@ -105,12 +105,14 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
         end = sim.vehicle.state.pos_m
         offset = math.hypot(end[0] - world.goal[0], end[1] - world.goal[1])
         collisions = sim.vehicle.collisions
+        hits = [(round(float(pt[0]), 2), round(float(pt[1]), 2), world.body_kind(body))
+                for pt, body in sim.vehicle.collision_log]
         ok = out.state == "done" and out.landed and offset < nav.goal_snap_m and collisions == 0
         m = {"seed": seed, "success": int(ok), "reason": out.reason or "",
              "path_m": flown, "shortest_m": _true_shortest_m(world, world.start[:2],
                                                              nav.radius_m),
              "deviation_mean_m": float(np.mean(dev)), "deviation_max_m": float(np.max(dev)),
-             "time_s": out.t_end_s - t0, "collisions": collisions,
+             "time_s": out.t_end_s - t0, "collisions": collisions, "collision_points": hits,
              "hard_contacts": sim.vehicle.hard_contacts, "landing_offset_m": offset,
              "replans": nav.replans, "switches": nav.switches}
         if vio is not None:
@@ -122,7 +124,8 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
         if out_dir is not None:
             plot_flight(out_dir / f"trial_{seed:03d}.png", world, sim.log,
                         np.array([world.start[:2], world.goal]), grid, out.commanded,
-                        title=f"maze seed {seed}: {'success' if ok else 'FAILED'}")
+                        title=f"maze seed {seed}: {'success' if ok else 'FAILED'}",
+                        collisions=[h[:2] for h in hits])
         return m
     finally:
         if vio is not None:
@@ -146,7 +149,9 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
         print(f"trial {k + 1}/{n} (seed {seed + k}): "
               f"{'success' if r['success'] else 'FAILED ' + r.get('reason', '')} "
               f"path {r.get('path_m', math.nan):.1f} m, "
-              f"deviation {r.get('deviation_mean_m', math.nan):.3f} m mean", flush=True)
+              f"deviation {r.get('deviation_mean_m', math.nan):.3f} m mean"
+              + "".join(f", hit {kind} at ({n:.1f}, {e:.1f})"
+                        for n, e, kind in r.get("collision_points", [])), flush=True)
     ok = [r for r in results if r["success"]]
     key = ("path_m", "shortest_m", "deviation_mean_m", "deviation_max_m", "time_s",
            "collisions", "replans", "vio_error_mean_m", "vio_error_max_m", "vio_resets",
@@ -166,6 +171,10 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
         m[f"{name}_mean"] = mean(name)
     m["deviation_max_m_worst"] = max((r.get("deviation_max_m", math.nan) for r in results),
                                      default=math.nan)
+    # what the collisions hit, summed over the trials (walls, or which class of object)
+    for _, _, kind in (h for r in results for h in r.get("collision_points", [])):
+        name = f"collisions_{kind.replace(' ', '_')}_total"
+        m[name] = m.get(name, 0) + 1
     m["target_success_all"] = int(len(ok) == n)
     m["target_deviation_mean_le_0_15_m"] = int(m["deviation_mean_m_mean"] <= 0.15)
     for r in results:

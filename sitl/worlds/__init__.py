@@ -107,10 +107,17 @@ class World:
         return grid
 
     def build(self, client: int) -> None:
-        """Create the world's bodies in a pybullet client."""
+        """Create the world's bodies in a pybullet client (``object_bodies``: body id ->
+        index in ``objects``, to name what a collision hit)."""
         from sitl.worlds.build import build_world
 
-        self.ground_ids = build_world(self, client)
+        self.object_bodies: dict[int, int] = {}
+        self.ground_ids = build_world(self, client, self.object_bodies)
+
+    def body_kind(self, body_id: int) -> str:
+        """What a body of the built world is: an object's class, else "wall"."""
+        k = getattr(self, "object_bodies", {}).get(body_id)
+        return self.objects[k].cls if k is not None else "wall"
 
 
 def maze(seed: int = 0, cells: tuple[int, int] = (6, 6), cell_m: float = 1.5) -> World:

@@ -103,3 +103,34 @@ def test_wind_pushes_and_the_firmware_holds():
         sim.run(0.1)
         err.append(np.linalg.norm(sim.vehicle.state.pos_m[:2] - hold[:2]))
     assert max(err) < 0.5  # gusts move it, the position loop brings it back
+
+
+def test_a_collision_is_logged_with_where_it_happened_and_what_was_hit():
+    """Dropped (rotors off) onto a person of the maze world: one collision, at the person, of
+    kind "person"; landing on the floor is not one."""
+    from companion.airframe import load_airframe
+    from sitl.vehicle import PybulletVehicle
+    from sitl.worlds import maze
+
+    world = maze(0)
+    person = next(o for o in world.objects if o.cls == "person")
+    v = PybulletVehicle(load_airframe(), start_ned_m=(person.center[0], person.center[1], -2.5),
+                        world=world)
+    try:
+        for _ in range(1500):
+            v.step(np.zeros(4), 0.001)
+        assert v.collisions == 1 and len(v.collision_log) == 1
+        point, body = v.collision_log[0]
+        assert world.body_kind(body) == "person"
+        assert np.hypot(*(point[:2] - np.array(person.center[:2]))) < 0.4
+        assert -2.0 < point[2] < -1.0  # on the head or shoulders (1.7 m tall), not the floor
+    finally:
+        v.close()
+    floor = PybulletVehicle(load_airframe(), start_ned_m=(*world.start[:2], -0.5),
+                            world=world)
+    try:
+        for _ in range(1000):
+            floor.step(np.zeros(4), 0.001)
+        assert floor.collisions == 0 and floor.collision_log == []
+    finally:
+        floor.close()
