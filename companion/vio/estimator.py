@@ -37,8 +37,11 @@ import numpy as np
 
 from companion.vio.sources import Frame, to_grey
 
-MAP_MIN_OBS = 5  # landmarks seen in this many keyframes go to the map: the rest are too
-# poorly triangulated and would put walls in the corridors
+MAP_MIN_OBS = 3  # landmarks seen in this many keyframes go to the map (with a depth that
+# MAP_DEPTH_SIGMA_M fixes: that rule, not this count, keeps the poorly triangulated points,
+# which put walls in the corridors, out). 5 kept the walls beside the flight line out: a wall
+# passed at 0.4 m leaves the view within a few keyframes, and in maze seed 12 (veg bench maze
+# --nav vio) one stayed all unknown cells and the path hugged it into a collision
 MAP_DEPTH_SIGMA_M = 0.15  # ... and only those whose depth the baseline of their views fixes
 # within 1.5 cells (VioBackend._depth_sigma_m): a point ahead along the flight has none
 MAP_RAY_SIGMA_PX = 1.0  # the angular noise of one ray for that figure (KLT, rendering)

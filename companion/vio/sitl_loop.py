@@ -2,12 +2,13 @@
 simulator's camera, in lockstep. Used by companion.vio.closed_loop (``veg bench vio``),
 ``veg demo --nav vio`` and ``veg bench maze --nav vio``.
 
-Status (this 2-core VM, 320 x 240, commit 3690178): ``veg demo --nav vio`` flies the maze
-survey (seed 0) on VIO alone, no collision, ATE 0.19 m; other mazes, the hall and the field
-do not reliably finish (README, "veg demo"). The map needs two hits per wall
-(``OccupancyGrid(occupied_logodds=1.2)``) and takes only landmarks whose depth their views
-fix (companion.vio.estimator MAP_DEPTH_SIGMA_M; the others' rays are free space), else a
-stray VIO point closes a corridor or pushes the path into a wall.
+Status (this 2-core VM, 320 x 240): ``veg bench maze --nav vio`` 13/20 mazes to the goal
+with no contact; ``veg demo --nav vio`` (maze survey, seed 0) strikes an untextured person
+after 6 m (README, "veg demo"), the hall and the field do not reliably finish. The map
+needs two hits per wall (``OccupancyGrid(occupied_logodds=1.2)``) and takes only landmarks
+seen in 3 keyframes whose depth their views fix (companion.vio.estimator MAP_MIN_OBS,
+MAP_DEPTH_SIGMA_M; the others' rays are free space), else a stray VIO point closes a
+corridor or pushes the path into a wall.
 
 Camera frames rendered at the true pose, the FC's HIGHRES_IMU in,
 VISION_POSITION_ESTIMATE out to the FC, VIO landmarks out to the map. No ground truth
