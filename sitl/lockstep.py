@@ -65,6 +65,7 @@ class ReferenceVehicle:
         return self.body.contact_impulses
 
     collisions = 0  # a flat ground only: nothing to collide with
+    collision_log: tuple = ()
 
     def step(self, u: np.ndarray, dt: float) -> None:
         """Advance the rotors and the body by ``dt`` under motor commands ``u``."""

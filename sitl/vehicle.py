@@ -79,7 +79,6 @@ class PybulletVehicle:
         self.ext_force_w = np.zeros(3)  # NED, e.g. a gust or a push in a test
         self.ext_torque_b = np.zeros(3)  # FRD
         self.hard_contacts = 0
-        self.collisions = 0
         # one entry per collision: (NED point of contact on the other body, its body id)
         self.collision_log: list[tuple[np.ndarray, int]] = []
         self._ground_ids = {getattr(self, "ground_id", -2)} | set(
@@ -97,6 +96,11 @@ class PybulletVehicle:
         self._acc = (0.0, 0.0, 0.0)
         self._imu_vel = self._vel  # velocity (ENU) at the last IMU sample
         self._imu_window_s = 0.0
+
+    @property
+    def collisions(self) -> int:
+        """Contacts with anything but the ground (each new touch counts once)."""
+        return len(self.collision_log)
 
     @property
     def state(self) -> BodyState:
@@ -200,7 +204,6 @@ class PybulletVehicle:
         if touching and not self._in_contact:
             hits = [p for p in pts if p[2] not in self._ground_ids]
             if hits:
-                self.collisions += 1
                 # contact point tuple: [2] body B, [6] position on B (world, ENU)
                 self.collision_log.append((frames.enu_to_ned(np.asarray(hits[0][6])),
                                            int(hits[0][2])))
