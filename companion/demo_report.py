@@ -116,7 +116,8 @@ def write_report(run_dir: Path, summary: dict, log, events: list[tuple[float, st
              f"{html.escape(summary.get('stage', ''))}</p>", "<h2>Summary</h2><table>"]
     for key in ("navigation", "sim_time_s", "wall_time_s", "distance_m",
                 "planned_deviation_mean_m", "planned_deviation_max_m", "landing_zone",
-                "landing_offset_m", "hard_contacts", "collisions", "ate_m"):
+                "landing_offset_m", "hard_contacts", "collisions", "collision_points",
+                "ate_m"):
         parts.append(f"<tr><th>{key}</th><td>{html.escape(str(summary.get(key)))}</td></tr>")
     vision = summary.get("vision") or {}
     for key in ("frames", "detections", "tracks", "objects_found", "objects_in_world",

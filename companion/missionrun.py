@@ -149,6 +149,13 @@ def polyline_distances(points: np.ndarray, line: np.ndarray) -> np.ndarray:
     return d.min(axis=1)
 
 
+def collision_points(vehicle, world) -> list[tuple[float, float, str]]:
+    """(north, east, what was hit: "wall" or the object's class) of each of the vehicle's
+    collisions, rounded to the centimetre."""
+    return [(round(float(pt[0]), 2), round(float(pt[1]), 2), world.body_kind(body))
+            for pt, body in vehicle.collision_log]
+
+
 def plot_flight(path: Path, world, log, planned: np.ndarray, grid=None, commanded=None,
                 title: str = "top view of the maze", collisions=None) -> Path:
     """Top view (true walls, the map built in flight, waypoints, setpoints, flown, collision

@@ -70,7 +70,13 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
     from companion.mission.executor import MissionExecutor
     from companion.mission.protocol import MissionStore
     from companion.mission.schema import Origin
-    from companion.missionrun import MappedFlight, plot_flight, polyline_distances, world_grid
+    from companion.missionrun import (
+        MappedFlight,
+        collision_points,
+        plot_flight,
+        polyline_distances,
+        world_grid,
+    )
     from sitl.lockstep import Lockstep, LockstepConfig
 
     vio_on = nav_source == "vio"
@@ -105,8 +111,7 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
         end = sim.vehicle.state.pos_m
         offset = math.hypot(end[0] - world.goal[0], end[1] - world.goal[1])
         collisions = sim.vehicle.collisions
-        hits = [(round(float(pt[0]), 2), round(float(pt[1]), 2), world.body_kind(body))
-                for pt, body in sim.vehicle.collision_log]
+        hits = collision_points(sim.vehicle, world)
         ok = out.state == "done" and out.landed and offset < nav.goal_snap_m and collisions == 0
         m = {"seed": seed, "success": int(ok), "reason": out.reason or "",
              "path_m": flown, "shortest_m": _true_shortest_m(world, world.start[:2],

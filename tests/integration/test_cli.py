@@ -232,6 +232,7 @@ def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
     doc = json.loads(summary.read_text())
     assert doc["ok"] and doc["distance_m"] > 2.0 and doc["planned_deviation_max_m"] < 0.3
     assert doc["collisions"] == 0 and doc["planner"]["replans"] > 0
+    assert doc["collision_points"] == []
     assert doc["faults"] == []  # the FDI listened to the whole mission: no false alarm
     vision = doc["vision"]  # Veg's detector ships with the repository
     assert vision["frames"] > 50 and vision["bad_frames"] == 0 and vision["detections"] > 0
@@ -256,6 +257,9 @@ def test_demo_on_vio_has_no_ground_truth_in_the_loop_and_reports_its_error(tmp_p
     doc = json.loads(summary.read_text())
     assert doc["navigation"] == "vio" and doc["ok"] == (r.returncode == 0)
     assert doc["vio"]["estimates_sent"] > 100 and doc["distance_m"] > 2.0  # it flew on VIO
+    assert len(doc["collision_points"]) == doc["collisions"]  # where, and what was hit
+    assert all(kind in ("wall", "person", "car", "backpack", "cell phone")
+               for _, _, kind in doc["collision_points"])
     assert doc["vio"]["relocalisations"] >= 0 and "relocalisations" in r.stdout
     assert isinstance(doc["ate_m"], float) and doc["ate_m"] > 0.0
     html = (tmp_path / doc["report"]).read_text()
