@@ -38,7 +38,7 @@ from companion.bench.results import print_table
 from companion.errors import VegError
 from companion.interrupts import Interrupts
 from companion.link.transports import open_transport
-from companion.missionrun import collision_points, plot_flight, polyline_distances
+from companion.missionrun import collision_points, collision_text, plot_flight, polyline_distances
 
 MISSIONS_DIR = Path(__file__).resolve().parent.parent / "missions"
 
@@ -301,8 +301,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     run_dir.mkdir(parents=True, exist_ok=True)
     if len(sim.log) > 2:
         summary["plot"] = str(plot_flight(run_dir / "flight.png", world, sim.log, planned, grid,
-                                          track, collisions=[h[:2] for h in
-                                                             summary["collision_points"]]))
+                                          track, collisions=summary["collision_points"]))
     from collections import Counter
 
     from companion.demo_report import write_report
@@ -328,8 +327,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
             + (f"{r['reported']} after {r['detection_s'] * 1e3:.0f} ms" if "detection_s" in r
                else r.get("reported", "NOT detected")) for r in fault_rows) or "none"],
         ["hard contacts / collisions", f"{summary['hard_contacts']} / {summary['collisions']}"
-         + "".join(f"; {kind} at ({n:.1f}, {e:.1f})"
-                   for n, e, kind in summary["collision_points"])],
+         + (f": {collision_text(summary['collision_points'])}"
+            if summary["collision_points"] else "")],
         ["planner: replans / path switches", f"{navigator.replans} / {navigator.switches}"],
         ["map: cells seen / occupied", f"{summary['planner']['map_cells_known']} / "
                                        f"{summary['planner']['map_cells_occupied']}"],

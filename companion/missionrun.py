@@ -156,10 +156,15 @@ def collision_points(vehicle, world) -> list[tuple[float, float, str]]:
             for pt, body in vehicle.collision_log]
 
 
+def collision_text(points) -> str:
+    """:func:`collision_points` in words: "wall at (4.5, 4.5), person at (2.0, 4.8)"."""
+    return ", ".join(f"{kind} at ({n:.1f}, {e:.1f})" for n, e, kind in points)
+
+
 def plot_flight(path: Path, world, log, planned: np.ndarray, grid=None, commanded=None,
                 title: str = "top view of the maze", collisions=None) -> Path:
-    """Top view (true walls, the map built in flight, waypoints, setpoints, flown, collision
-    points: (north, east) pairs) and altitude."""
+    """Top view (true walls, the map built in flight, waypoints, setpoints, flown,
+    ``collisions``: :func:`collision_points`) and altitude."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -183,7 +188,7 @@ def plot_flight(path: Path, world, log, planned: np.ndarray, grid=None, commande
     for pad in world.pads:
         ax1.plot(pad.center[1], pad.center[0], "s", color="orange", ms=6)
     if collisions is not None and len(collisions):
-        c = np.asarray(collisions, dtype=float).reshape(-1, 2)
+        c = np.array([p[:2] for p in collisions], dtype=float)
         ax1.plot(c[:, 1], c[:, 0], "kx", ms=8, mew=2, label="collision")
     ax1.set_xlabel("east [m]")
     ax1.set_ylabel("north [m]")

@@ -130,7 +130,7 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
             plot_flight(out_dir / f"trial_{seed:03d}.png", world, sim.log,
                         np.array([world.start[:2], world.goal]), grid, out.commanded,
                         title=f"maze seed {seed}: {'success' if ok else 'FAILED'}",
-                        collisions=[h[:2] for h in hits])
+                        collisions=hits)
         return m
     finally:
         if vio is not None:
@@ -145,6 +145,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
     ``clearance_m``: the legs' preferred clearance (None: the navigator's default);
     ``nav_source``: ``mocap`` or ``vio`` (see :func:`trial`); ``relocalise``: VIO keeps
     its keyframe database."""
+    from companion.missionrun import collision_text
+
     n = trials or (3 if quick else 20)
     out_dir = RESULTS_DIR / "bench" / "maze"
     results = []
@@ -155,8 +157,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
               f"{'success' if r['success'] else 'FAILED ' + r.get('reason', '')} "
               f"path {r.get('path_m', math.nan):.1f} m, "
               f"deviation {r.get('deviation_mean_m', math.nan):.3f} m mean"
-              + "".join(f", hit {kind} at ({n:.1f}, {e:.1f})"
-                        for n, e, kind in r.get("collision_points", [])), flush=True)
+              + (f", hit {collision_text(r['collision_points'])}"
+                 if r.get("collision_points") else ""), flush=True)
     ok = [r for r in results if r["success"]]
     key = ("path_m", "shortest_m", "deviation_mean_m", "deviation_max_m", "time_s",
            "collisions", "replans", "vio_error_mean_m", "vio_error_max_m", "vio_resets",

@@ -75,6 +75,8 @@ class World:
     goal: tuple[float, float] | None = None
     cell_m: float = 0.0  # maze cell size (0 for open worlds)
     ground_ids: tuple[int, ...] = ()
+    # body id -> index in ``objects`` once built (build), to name what a collision hit
+    object_bodies: dict[int, int] = field(default_factory=dict, repr=False, compare=False)
 
     def occupancy(self, resolution_m: float = 0.1) -> np.ndarray:
         """Ground-truth 2-D occupancy (True = wall) at ``resolution_m`` over ``size_m``."""
@@ -107,16 +109,15 @@ class World:
         return grid
 
     def build(self, client: int) -> None:
-        """Create the world's bodies in a pybullet client (``object_bodies``: body id ->
-        index in ``objects``, to name what a collision hit)."""
+        """Create the world's bodies in a pybullet client (and fill ``object_bodies``)."""
         from sitl.worlds.build import build_world
 
-        self.object_bodies: dict[int, int] = {}
+        self.object_bodies = {}
         self.ground_ids = build_world(self, client, self.object_bodies)
 
     def body_kind(self, body_id: int) -> str:
         """What a body of the built world is: an object's class, else "wall"."""
-        k = getattr(self, "object_bodies", {}).get(body_id)
+        k = self.object_bodies.get(body_id)
         return self.objects[k].cls if k is not None else "wall"
 
 
