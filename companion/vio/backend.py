@@ -20,9 +20,13 @@ heading. Factors:
   are triangulated from poses the IMU factors hold in metres. (An in-flight initialisation
   from a moving start, VINS-Mono's visual-inertial alignment, is not built.)
 
-The smoother is ``BatchFixedLagSmoother`` (Levenberg-Marquardt over the window, what is
-older than ``lag_s`` marginalised); ``IncrementalFixedLagSmoother`` (iSAM2) is the faster
-option. Between keyframes the state is predicted from the preintegrated IMU,
+The smoother is ``IncrementalFixedLagSmoother`` (iSAM2, Kaess et al., IJRR 2012: what is
+older than ``lag_s`` marginalised, relinearised at every update); ``BatchFixedLagSmoother``
+(Levenberg-Marquardt over the whole window at each keyframe) is the option. Recorded
+640x480 flights, seed 0 (ATE after SE3 alignment, ms per frame on one core of this 2-core
+VM): maze 0.5 m/s 0.057 m / 21 ms against batch 0.075 m / 47 ms; maze 1.0 m/s 0.028 / 28
+against 0.027 / 57; hall 0.110 / 16 against 0.096 / 30; open field 0.430 / 14 against
+0.323 / 18. Between keyframes the state is predicted from the preintegrated IMU,
 so a pose comes out at the camera rate. A failed update (indeterminate system) resets the
 estimator from the last good state and counts a reset (``reset_counter``).
 """
@@ -54,8 +58,12 @@ class VioConfig:
     pixel_sigma: float = 2.0  # KLT + rendering noise; 1 px made the 640 px runs diverge
     lag_s: float = 3.0
     extra_iterations: int = 1
-    smoother: str = "batch"  # BatchFixedLagSmoother (LM over the window) or "incremental"
-    # (iSAM2: 2x faster, but 1 of 6 recorded runs hit an indeterminate system and diverged)
+    smoother: str = "incremental"  # IncrementalFixedLagSmoother (iSAM2) or "batch"
+    # (BatchFixedLagSmoother: Levenberg-Marquardt over the whole window each keyframe, 2x
+    # the time per frame; module notes)
+    isam_relinearize_skip: int = 1  # iSAM2 relinearises every update (GTSAM's default, 10,
+    # left stale linearisation points in the window: 1.4 m ATE through a camera blackout)
+    isam_relinearize_threshold: float = 0.01
     batch_iterations: int = 10
     lm_relative_tol: float = 1e-2  # Levenberg-Marquardt stops when an iteration lowers the
     # error by less than this fraction: on recorded maze and hall flights 1e-2 gave the same
@@ -193,7 +201,8 @@ class VioBackend:
             self.smoother = gtsam.BatchFixedLagSmoother(self.cfg.lag_s, lm)
         else:
             params = gtsam.ISAM2Params()
-            params.setRelinearizeThreshold(0.01)
+            params.setRelinearizeThreshold(self.cfg.isam_relinearize_threshold)
+            params.relinearizeSkip = self.cfg.isam_relinearize_skip
             self.smoother = gtsam.IncrementalFixedLagSmoother(self.cfg.lag_s, params)
         self.estimate = gtsam.Values()
 
