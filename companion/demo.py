@@ -164,7 +164,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         from companion.vio.sitl_loop import VIO_CREEP_M_S, vio_grid
 
         grid, creep = vio_grid(grid), VIO_CREEP_M_S
-    navigator = Navigator(grid, v_max_m_s=mission.speed_m_s, creep_m_s=creep)
+    navigator = Navigator(grid, v_max_m_s=mission.speed_m_s, creep_m_s=creep,
+                          gaze_unseen=nav == "vio")
     executor = MissionExecutor(server.store, mission.origin, mission.speed_m_s,
                                navigator=navigator)
     fdi = FdiComponent(RotorModel.from_airframe(sim.af),

@@ -12,9 +12,10 @@ STAGE, said in the output and the JSON: by default position comes from ground tr
 VIO component (companion.vio.sitl_loop) on the rendered camera is the FC's only position
 source and its landmarks (two hits per wall) the map's only points; the navigator creeps
 into unseen space at ``sitl_loop.VIO_CREEP_M_S`` (a monocular map grows only while the camera
-translates, so waiting to see first waits for ever). VIO's error against the truth, its
-resets and its relocalisations are reported (``--no-reloc``: VIO without its keyframe
-database, for comparison).
+translates, so waiting to see first waits for ever) and turns the camera toward unseen
+cells beside the path ahead (Navigator ``gaze_unseen``: a wall's end it rounds). VIO's
+error against the truth, its resets and its relocalisations are reported (``--no-reloc``:
+VIO without its keyframe database, for comparison).
 
 Metrics per trial: success (mission done, landed within 0.5 m of the goal, the most the
 navigator moves a goal off an obstacle it turns out to be next to, and no collision),
@@ -91,7 +92,8 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
             grid = sitl_loop.vio_grid(grid)
         nav = Navigator(grid, v_max_m_s=0.8,
                         prefer_clearance_m=clearance_m or PREFERRED_CLEARANCE_M,
-                        creep_m_s=sitl_loop.VIO_CREEP_M_S if vio_on else 0.0)
+                        creep_m_s=sitl_loop.VIO_CREEP_M_S if vio_on else 0.0,
+                        gaze_unseen=vio_on)
         origin = Origin()
         ex = MissionExecutor(MissionStore(mission=_items(world, origin)), origin, 0.8,
                              navigator=nav)

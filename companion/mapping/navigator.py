@@ -8,7 +8,12 @@ vehicle can still stop inside *observed* free space along the path (v = sqrt(2 a
 distance to the first cell on the path nobody has seen yet, less a margin: "look before
 you move", as PX4's collision prevention refuses to move into directions without data),
 and the last speed plus a_max dt. The heading hint points at the path ``look_ahead_m``
-ahead, so the forward camera turns round a corner before the vehicle goes round it.
+ahead, so the forward camera turns round a corner before the vehicle goes round it; with
+``gaze_unseen`` it turns (up to 30 deg off that) toward the first cells nobody has seen
+beside the path ahead: a forward camera 62 deg wide passes a wall's end head-on or at a
+grazing angle, never with the parallax that maps it, and the path then rounds the end
+through cells the map holds unknown (``veg bench maze --nav vio``: most failed trials hit a
+wall there).
 
 It replans at ``replan_hz`` (1 Hz) and at once when new map evidence blocks the rest of the
 path; a new plan replaces the current one only when the old one is blocked or the new one
@@ -46,6 +51,9 @@ VEHICLE_RADIUS_M = 0.2  # airframe half-size (SITL's collision box: 0.16 m half-
 MARGIN_M = 0.15
 UNSEEN_MARGIN_M = 0.4  # stop this far short of the first unseen cell on the path
 PREFERRED_CLEARANCE_M = 0.5  # where the corridors allow (module notes)
+GAZE_HORIZON_M = 1.5  # with gaze_unseen: look for unseen cells beside this much path ahead
+GAZE_MAX_OFF_RAD = math.radians(30.0)  # ... and turn at most this far off the path to them
+# (60 deg: 11/20 mazes on VIO, as without; 30 deg: 14/20; the yawing costs VIO parallax)
 
 
 @dataclass
@@ -68,8 +76,9 @@ class Navigator:
                  goal_snap_m: float = 0.5, look_ahead_m: float = 0.8,
                  require_seen: bool = True,
                  prefer_clearance_m: float = PREFERRED_CLEARANCE_M,
-                 creep_m_s: float = 0.0) -> None:
+                 creep_m_s: float = 0.0, gaze_unseen: bool = False) -> None:
         self.grid = grid
+        self.gaze_unseen = gaze_unseen
         self.v_max = v_max_m_s
         self.a_max = a_max_m_s2
         self.radius_m = radius_m
@@ -296,13 +305,43 @@ class Navigator:
         return leg.start_d + min(frac, 1.0) * (leg.goal[2] - leg.start_d)
 
     def _hint(self, leg: _Leg) -> float | None:
-        """Heading toward the path ``look_ahead_m`` ahead (None at the end of the path)."""
+        """Heading toward the path ``look_ahead_m`` ahead (None at the end of the path);
+        with ``gaze_unseen``, turned (up to GAZE_MAX_OFF_RAD) toward the first unseen cells
+        beside the path ahead, so that the camera looks at a wall's end it is about to round
+        (the module notes)."""
         here = leg.traj.position_at(leg.s)
         ahead = leg.traj.position_at(min(leg.s + self.look_ahead_m, leg.traj.length_m))
         d = ahead - here
         if float(np.hypot(*d)) < 0.05:
             return None
-        return math.atan2(d[1], d[0])
+        base = math.atan2(d[1], d[0])
+        spot = self._unseen_beside(leg) if self.gaze_unseen else None
+        if spot is None or math.dist(spot, here) < 0.1:
+            return base
+        off = math.remainder(math.atan2(spot[1] - here[1], spot[0] - here[0]) - base,
+                             2 * math.pi)
+        return base + max(-GAZE_MAX_OFF_RAD, min(GAZE_MAX_OFF_RAD, off))
+
+    def _unseen_beside(self, leg: _Leg) -> tuple[float, float] | None:
+        """Mean position of the unseen cells in the square of half-side radius + 0.1 m round
+        the first point of the path 0.3 .. GAZE_HORIZON_M m ahead that has any (None when
+        all are seen)."""
+        g = self.grid
+        cell = g.spec.cell_m
+        k = math.ceil((self.radius_m + 0.1) / cell)
+        d = 0.3
+        while d <= GAZE_HORIZON_M and leg.s + d < leg.traj.length_m:
+            r0, c0 = g.cell(*leg.traj.position_at(leg.s + d))
+            rows = slice(max(r0 - k, 0), max(r0 + k + 1, 0))
+            cols = slice(max(c0 - k, 0), max(c0 + k + 1, 0))
+            patch = g.logodds[rows, cols]
+            rr, cc = np.nonzero(patch == 0.0)
+            if len(rr) >= 3:
+                n = float(np.mean(rr)) + rows.start
+                e = float(np.mean(cc)) + cols.start
+                return g.center(0, 0)[0] + n * cell, g.center(0, 0)[1] + e * cell
+            d += 2 * cell
+        return None
 
     def setpoint(self, now_s: float) -> tuple[tuple[float, float, float],
                                               tuple[float, float, float]] | None:

@@ -182,3 +182,33 @@ def test_a_creep_speed_goes_on_into_unseen_space_a_monocular_map_needs_motion_fo
     speeds = np.linalg.norm(np.diff(trace[:, :2], axis=0), axis=1) / 0.05
     unseen = trace[1:, 0] > 3.0
     assert unseen.any() and speeds[unseen].max() < 0.2 + 1e-6  # creeping, not flying
+
+
+def _seen_except(grid, unseen):
+    """Every cell seen free but those for which ``unseen(n, e)`` is true."""
+    rows, cols = grid.logodds.shape
+    for r in range(rows):
+        for c in range(cols):
+            n, e = grid.center(r, c)
+            if not unseen(n, e):
+                grid.mark_free(n, e, 0.01)
+
+
+def test_gaze_turns_the_camera_toward_unseen_cells_beside_the_path_ahead():
+    def patch(n, e):  # unseen cells east of the path, 1.5-2.0 m ahead of the start
+        return 2.5 <= n <= 3.0 and 4.3 <= e <= 4.6
+
+    looks = {}
+    for gaze in (False, True):
+        grid = OccupancyGrid(GridSpec(size_m=(8.0, 8.0)))
+        _seen_except(grid, patch)
+        nav = Navigator(grid, v_max_m_s=1.0, a_max_m_s2=1.0, gaze_unseen=gaze)
+        assert nav.plan(0.0, (1.0, 4.0, -1.0), (7.0, 4.0, -1.0))
+        looks[gaze] = nav.heading_hint
+    assert abs(looks[False]) < 0.05  # along the path: north
+    assert 0.2 < looks[True] <= math.radians(60.0) + 1e-9  # toward the patch, east of north
+    grid = OccupancyGrid(GridSpec(size_m=(8.0, 8.0)))
+    _seen_except(grid, lambda n, e: False)  # all seen: nothing to look at but the path
+    nav = Navigator(grid, v_max_m_s=1.0, a_max_m_s2=1.0, gaze_unseen=True)
+    assert nav.plan(0.0, (1.0, 4.0, -1.0), (7.0, 4.0, -1.0))
+    assert abs(nav.heading_hint) < 0.05
