@@ -61,8 +61,8 @@ class OccupancyGrid:
         o, c = self.spec.origin_ne, self.spec.cell_m
         return math.floor((n_m - o[0]) / c), math.floor((e_m - o[1]) / c)
 
-    def center(self, row: int, col: int) -> tuple[float, float]:
-        """North/east of a cell's centre."""
+    def center(self, row: float, col: float) -> tuple[float, float]:
+        """North/east of a cell's centre (a fractional row/column: the point between)."""
         o, c = self.spec.origin_ne, self.spec.cell_m
         return o[0] + (row + 0.5) * c, o[1] + (col + 0.5) * c
 

@@ -336,10 +336,8 @@ class Navigator:
             cols = slice(max(c0 - k, 0), max(c0 + k + 1, 0))
             patch = g.logodds[rows, cols]
             rr, cc = np.nonzero(patch == 0.0)
-            if len(rr) >= 3:
-                n = float(np.mean(rr)) + rows.start
-                e = float(np.mean(cc)) + cols.start
-                return g.center(0, 0)[0] + n * cell, g.center(0, 0)[1] + e * cell
+            if len(rr) >= 3:  # the centre at the mean (fractional) row and column
+                return g.center(rows.start + float(np.mean(rr)), cols.start + float(np.mean(cc)))
             d += 2 * cell
         return None
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from companion.mapping.grid import GridSpec, OccupancyGrid
-from companion.mapping.navigator import Navigator
+from companion.mapping.navigator import GAZE_MAX_OFF_RAD, Navigator
 from companion.mapping.planner import shortest_path
 from companion.mapping.trajectory import line_of_sight, shortcut, supercover, time_path
 
@@ -206,7 +206,7 @@ def test_gaze_turns_the_camera_toward_unseen_cells_beside_the_path_ahead():
         assert nav.plan(0.0, (1.0, 4.0, -1.0), (7.0, 4.0, -1.0))
         looks[gaze] = nav.heading_hint
     assert abs(looks[False]) < 0.05  # along the path: north
-    assert 0.2 < looks[True] <= math.radians(60.0) + 1e-9  # toward the patch, east of north
+    assert 0.2 < looks[True] <= GAZE_MAX_OFF_RAD + 1e-9  # toward the patch, east of north
     grid = OccupancyGrid(GridSpec(size_m=(8.0, 8.0)))
     _seen_except(grid, lambda n, e: False)  # all seen: nothing to look at but the path
     nav = Navigator(grid, v_max_m_s=1.0, a_max_m_s2=1.0, gaze_unseen=True)
