@@ -158,14 +158,12 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     from companion.mapping.navigator import Navigator
     from companion.missionrun import MappedFlight, world_grid
 
-    grid = world_grid(world)
-    creep = 0.0
+    grid, options = world_grid(world), {}
     if nav == "vio":
-        from companion.vio.sitl_loop import VIO_CREEP_M_S, vio_grid
+        from companion.vio.sitl_loop import vio_grid, vio_navigator_options
 
-        grid, creep = vio_grid(grid), VIO_CREEP_M_S
-    navigator = Navigator(grid, v_max_m_s=mission.speed_m_s, creep_m_s=creep,
-                          gaze_unseen=nav == "vio")
+        grid, options = vio_grid(grid), vio_navigator_options()
+    navigator = Navigator(grid, v_max_m_s=mission.speed_m_s, **options)
     executor = MissionExecutor(server.store, mission.origin, mission.speed_m_s,
                                navigator=navigator)
     fdi = FdiComponent(RotorModel.from_airframe(sim.af),

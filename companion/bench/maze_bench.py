@@ -11,9 +11,9 @@ STAGE, said in the output and the JSON: by default position comes from ground tr
 ``--nav vio`` it is the run issue 7 asks for, no ground truth in the loop: the companion's
 VIO component (companion.vio.sitl_loop) on the rendered camera is the FC's only position
 source and its landmarks (two hits per wall) the map's only points; the navigator creeps
-into unseen space at ``sitl_loop.VIO_CREEP_M_S`` (a monocular map grows only while the camera
-translates, so waiting to see first waits for ever) and turns the camera toward unseen
-cells beside the path ahead (Navigator ``gaze_unseen``: a wall's end it rounds). VIO's
+into unseen space (a monocular map grows only while the camera translates, so waiting to
+see first waits for ever) and turns the camera toward unseen cells beside the path ahead
+(``sitl_loop.vio_navigator_options``). VIO's
 error against the truth, its resets and its relocalisations are reported (``--no-reloc``:
 VIO without its keyframe database, for comparison).
 
@@ -85,15 +85,13 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
     vio = None
     try:
         world = sim.vehicle.world
-        grid = world_grid(world)
+        grid, options = world_grid(world), {}
         if vio_on:
             from companion.vio import sitl_loop
 
-            grid = sitl_loop.vio_grid(grid)
+            grid, options = sitl_loop.vio_grid(grid), sitl_loop.vio_navigator_options()
         nav = Navigator(grid, v_max_m_s=0.8,
-                        prefer_clearance_m=clearance_m or PREFERRED_CLEARANCE_M,
-                        creep_m_s=sitl_loop.VIO_CREEP_M_S if vio_on else 0.0,
-                        gaze_unseen=vio_on)
+                        prefer_clearance_m=clearance_m or PREFERRED_CLEARANCE_M, **options)
         origin = Origin()
         ex = MissionExecutor(MissionStore(mission=_items(world, origin)), origin, 0.8,
                              navigator=nav)

@@ -2,9 +2,10 @@
 simulator's camera, in lockstep. Used by companion.vio.closed_loop (``veg bench vio``),
 ``veg demo --nav vio`` and ``veg bench maze --nav vio``.
 
-Status (this 2-core VM, 320 x 240): ``veg bench maze --nav vio`` 13/20 mazes to the goal
-with no contact; ``veg demo --nav vio`` (maze survey, seed 0) strikes an untextured person
-after 6 m (README, "veg demo"), the hall and the field do not reliably finish. The map
+Status (this 2-core VM, 320 x 240; figures and commits in the README, "veg demo" and
+"Mapping and planning"): ``veg bench maze --nav vio`` 14/20 mazes to the goal with no contact;
+``veg demo --nav vio`` flies the maze survey on seed 0, not reliably on others (the
+untextured people are not in VIO's map); the hall and the field do not reliably finish. The map
 needs two hits per wall (``OccupancyGrid(occupied_logodds=1.2)``) and takes only landmarks
 seen in 3 keyframes whose depth their views fix (companion.vio.estimator MAP_MIN_OBS,
 MAP_DEPTH_SIGMA_M; the others' rays are free space), else a stray VIO point closes a
@@ -44,6 +45,13 @@ VIO_OCCUPIED_LOGODDS = 1.2
 #: a navigator on a VIO map creeps into unseen space at this speed [m/s]: a monocular map
 #: grows only while the camera translates, so waiting to see first can wait for ever
 VIO_CREEP_M_S = 0.2
+
+
+def vio_navigator_options() -> dict:
+    """Navigator settings for a map from VIO's landmarks: creep into unseen space at
+    VIO_CREEP_M_S and turn the camera toward unseen cells beside the path ahead
+    (Navigator ``gaze_unseen``: the wall ends a forward camera passes without parallax)."""
+    return {"creep_m_s": VIO_CREEP_M_S, "gaze_unseen": True}
 
 
 def vio_grid(grid):
