@@ -113,6 +113,20 @@ class _Track:
     key: int | None = None  # landmark symbol once triangulated
 
 
+@dataclass(frozen=True)
+class _Camera:
+    """A keyframe's camera: its gtsam pose and, for numpy, its rotation and centre."""
+
+    pose: gtsam.Pose3  # world <- camera
+    rot: np.ndarray  # (3, 3)
+    centre: np.ndarray  # (3,) world [m]
+
+    @staticmethod
+    def of(body_pose: gtsam.Pose3, body_P_cam: gtsam.Pose3) -> _Camera:
+        cam = body_pose.compose(body_P_cam)
+        return _Camera(cam, np.asarray(cam.rotation().matrix()), np.asarray(cam.translation()))
+
+
 def depth_sigma_m(point: np.ndarray, centres, ray_sigma_rad: float) -> float:
     """Depth uncertainty [m] of a point seen from camera ``centres`` (oldest first), along
     the ray of the last: ``d sigma / sin theta``, theta the widest angle between its rays and
@@ -312,6 +326,7 @@ class VioBackend:
         for key in range(max(0, k - 60), k):
             if self.estimate.exists(X(key)):
                 poses[key] = self.estimate.atPose3(X(key))
+        cams = {kk: _Camera.of(pose, self.body_P_cam) for kk, pose in poses.items()}
         seen = set()
         for tid, px in zip(tf.ids.tolist(), tf.px, strict=True):
             seen.add(tid)
@@ -328,7 +343,7 @@ class VioBackend:
             usable = [o for o in tr.obs if o[0] in poses]
             if len(usable) < c.min_obs_triangulate:
                 continue
-            pt = self._triangulate(usable, poses)
+            pt = self._triangulate(usable, cams)
             if pt is None:
                 continue
             tr.key = L(self._next_landmark)
@@ -347,27 +362,36 @@ class VioBackend:
         self._t_kf = tf.t_s
         self._take_estimate()
 
-    def _triangulate(self, obs, poses) -> np.ndarray | None:
+    def _triangulate(self, obs, cams: dict) -> np.ndarray | None:
+        """A landmark from its observations ``(keyframe, pixel)``, or None when the views
+        do not fix it: too little baseline, behind or too near a camera, or a view that
+        does not see it where it was tracked. ``cams`` maps each keyframe to its camera
+        (``_Camera``)."""
         c = self.cfg
-        cams = gtsam.Pose3Vector([poses[kk].compose(self.body_P_cam) for kk, _ in obs])
+        views = [cams[kk] for kk, _ in obs]
         meas = gtsam.Point2Vector([gtsam.Point2(*pp) for _, pp in obs])
         try:
-            pt = gtsam.triangulatePoint3(cams, self.K, meas, 1e-9, True)
+            pt = gtsam.triangulatePoint3(gtsam.Pose3Vector([v.pose for v in views]), self.K,
+                                         meas, 1e-9, True)
         except RuntimeError:
             return None
-        rays = np.array([pt - np.asarray(cp.translation()) for cp in cams])
+        centres = np.array([v.centre for v in views])
+        rays = pt - centres
         rays /= np.maximum(np.linalg.norm(rays, axis=1, keepdims=True), 1e-9)
         # the widest angle between any two rays is the arccos of their smallest cosine
         widest = math.degrees(math.acos(float(np.clip((rays @ rays.T).min(), -1.0, 1.0))))
         if widest < c.min_ray_angle_deg:
             return None  # too little baseline: the depth is not determined
-        for cam_pose, (_, pp) in zip(cams, obs, strict=True):
-            pc = cam_pose.transformTo(pt)
-            if not (c.min_depth_m < pc[2] < c.max_depth_m):
-                return None
-            cam = gtsam.PinholeCameraCal3_S2(cam_pose, self.K)
-            if np.linalg.norm(cam.project(pt) - pp) > c.max_reproj_px:
-                return None
+        # the point in each camera's frame, p_c = R^T (p_w - t), and its pinhole projection
+        # (Cal3_S2, no skew: what PinholeCameraCal3_S2.project gives), all views at once
+        pc = np.einsum("nji,nj->ni", np.array([v.rot for v in views]), pt - centres)
+        if not np.all((pc[:, 2] > c.min_depth_m) & (pc[:, 2] < c.max_depth_m)):
+            return None
+        uv = np.column_stack([self.calib.fx * pc[:, 0] / pc[:, 2] + self.calib.cx,
+                              self.calib.fy * pc[:, 1] / pc[:, 2] + self.calib.cy])
+        if np.any(np.linalg.norm(uv - np.array([pp for _, pp in obs]), axis=1)
+                  > c.max_reproj_px):
+            return None
         return pt
 
     def _restart(self, t_s: float, pose, pose_sigmas: np.ndarray, vel,

@@ -86,9 +86,9 @@ class FeatureTracker:
         self._px = np.zeros((0, 2), dtype=np.float32)
         self._ages = np.zeros(0, dtype=np.int64)
         self._next_id = 0
-        self._kf_px: dict[int, np.ndarray] = {}
+        self._kf_ids = np.zeros(0, dtype=np.int64)  # the last keyframe's tracks
+        self._kf_px = np.zeros((0, 2), dtype=np.float32)
         self._kf_t = -np.inf
-        self._kf_count = 0
 
     def _detect(self, img: np.ndarray, existing: np.ndarray, want: int) -> np.ndarray:
         import cv2
@@ -177,21 +177,17 @@ class FeatureTracker:
             self._ages = np.concatenate([self._ages, np.zeros(len(new), dtype=np.int64)])
         self._prev_img = img
         # keyframe decision against the last keyframe's tracks
-        common = [i for i, tid in enumerate(self._ids) if int(tid) in self._kf_px]
-        if common:
-            disp = [np.linalg.norm(self._px[i] - self._kf_px[int(self._ids[i])])
-                    for i in common]
-            parallax = float(np.median(disp))
-        else:
-            parallax = 0.0
-        tracked_ratio = len(common) / max(self._kf_count, 1)
-        keyframe = (not self._kf_px or parallax > cfg.kf_parallax_px
+        _, now_i, kf_i = np.intersect1d(self._ids, self._kf_ids, assume_unique=True,
+                                        return_indices=True)
+        disp = np.linalg.norm(self._px[now_i] - self._kf_px[kf_i], axis=1)
+        parallax = float(np.median(disp)) if len(disp) else 0.0
+        tracked_ratio = len(disp) / max(len(self._kf_ids), 1)
+        keyframe = (self._kf_t == -np.inf or parallax > cfg.kf_parallax_px
                     or tracked_ratio < cfg.kf_tracked_ratio
                     or frame.t_s - self._kf_t > cfg.kf_max_interval_s)
         if keyframe:
-            self._kf_px = {int(t): p.copy() for t, p in zip(self._ids, self._px, strict=True)}
+            self._kf_ids, self._kf_px = self._ids.copy(), self._px.copy()
             self._kf_t = frame.t_s
-            self._kf_count = len(self._ids)
         return TrackedFrame(frame.seq, frame.t_s, self._ids.copy(), self._px.copy(),
                             self.calib.normalize(self._px), self._ages.copy(), keyframe,
                             n_tracked, len(new), n_lost, n_fb, n_epi, parallax,
