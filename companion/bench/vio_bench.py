@@ -17,8 +17,9 @@ Metrics (companion.vio.metrics, evo): ATE RMSE after SE3 alignment (no scale fit
 after Sim3, unaligned error (what the FC gets), RPE over 1 m of path, scale error, VIO
 resets, relocalisations (places recognised in the keyframe database, companion.vio.
 relocalisation), VO tracking losses; per-frame latency (front + back end + relocalisation)
-and process CPU time per frame on this machine, and what that is as a share of one core at
-10 Hz. VIO is scored on body poses, the baseline on camera poses (its own frame). The
+and process CPU time per frame on one core of this machine (OpenCV's threads off, the
+process pinned to one CPU), and what that is as a share of the core at 10 Hz. VIO is
+scored on body poses, the baseline on camera poses (its own frame). The
 scenarios marked ``blackout`` are run again with the camera black for 3 s (``BLACKOUT_S``),
 with relocalisation and without, on the same recording: what relocalisation does after a
 tracking loss. The paper's Pi 4 figures (ORB-SLAM3 at 10 Hz, 25-30 % CPU, 220 MB; Tables 5
@@ -32,7 +33,9 @@ results/bench/vio.json and figures results/bench/vio_<scenario>.png and vio_clos
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+import os
 import resource
 import time
 from dataclasses import dataclass
@@ -62,6 +65,23 @@ SCENARIOS = (Scenario("maze_slow", "maze", 0.5, blackout=True),
              Scenario("field", "field", 1.5))
 QUICK = (Scenario("maze", "maze", 0.8, blackout=True),)
 BLACKOUT_S = (20.0, 23.0)  # the camera black from/to, after the first frame [s]
+
+
+@contextlib.contextmanager
+def _one_core():
+    """Run VIO and the baseline as on one core (issue 6's "per frame on one core"): OpenCV's
+    thread pool off and this thread on one CPU (GTSAM's wheel is single-threaded), restored
+    after, so that ms per frame is what one core gives."""
+    import cv2
+
+    threads, cpus = cv2.getNumThreads(), os.sched_getaffinity(0)
+    cv2.setNumThreads(1)
+    os.sched_setaffinity(0, {min(cpus)})
+    try:
+        yield
+    finally:
+        os.sched_setaffinity(0, cpus)
+        cv2.setNumThreads(threads)
 
 
 def _cpu_s() -> float:
@@ -149,11 +169,12 @@ def _score(scn: Scenario, w: int, h: int, seed: int) -> tuple[dict[str, float], 
                         speed_m_s=scn.speed_m_s, max_s=FLIGHT_S)
     calib = CameraCalibration.model_validate(rec.calibration)
     a = rec.arrays()
-    cpu0 = _cpu_s()
-    r, vio, fig = _vio_on(a, calib)
-    vio_cpu_ms = (_cpu_s() - cpu0) * 1e3 / max(len(a["frames"]), 1)
+    with _one_core():
+        cpu0 = _cpu_s()
+        r, vio, fig = _vio_on(a, calib)
+        vio_cpu_ms = (_cpu_s() - cpu0) * 1e3 / max(len(a["frames"]), 1)
+        vo, vo_ms, vo_cpu_ms = _run_baseline(a, calib)
     st = r.states
-    vo, vo_ms, vo_cpu_ms = _run_baseline(a, calib)
     cam_c, cam_q = _camera_poses(a, calib)
     ot, op = np.array(vo.traj.t_s), np.array(vo.traj.pos)
     oq = Rotation.from_matrix(np.array(vo.traj.rot)).as_quat(scalar_first=True)
