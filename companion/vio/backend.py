@@ -68,7 +68,6 @@ class VioConfig:
     lm_relative_tol: float = 1e-2  # Levenberg-Marquardt stops when an iteration lowers the
     # error by less than this fraction: on recorded maze and hall flights 1e-2 gave the same
     # ATE as GTSAM's default 1e-5 (to the millimetre) in 40 % less time per frame
-    max_revision_m: float = 0.3  # an update moving the previous keyframe this far is refused
     min_obs_triangulate: int = 3
     max_reproj_px: float = 2.0
     min_depth_m: float = 0.2
@@ -112,14 +111,6 @@ LOST_AFTER_RESET_S = 1.0  # "lost" for this long after a reset
 class _Track:
     obs: list[tuple[int, np.ndarray]] = field(default_factory=list)  # (keyframe, pixel)
     key: int | None = None  # landmark symbol once triangulated
-
-
-class _ImplausibleUpdateError(RuntimeError):
-    """An update that moved an estimated keyframe more than ``VioConfig.max_revision_m``."""
-
-    def __init__(self, pred: gtsam.NavState) -> None:
-        super().__init__("keyframe revised beyond max_revision_m")
-        self.pred = pred  # the IMU's prediction of the new keyframe's state
 
 
 @dataclass(frozen=True)
@@ -298,12 +289,6 @@ class VioBackend:
             return self._emit(tf, False, pred)
         try:
             self._add_keyframe(tf)
-        except _ImplausibleUpdateError as err:  # restart on the IMU's word, not on the update's
-            g, v, stamps = self._restart(tf.t_s, err.pred.pose(), np.full(6, 0.05),
-                                         err.pred.velocity(), 0.2)
-            self._update(g, v, stamps)
-            self._take_estimate()
-            self._reset_t = tf.t_s
         except RuntimeError:  # gtsam's IndeterminantLinearSystemException and relatives
             self._reset(tf.t_s)
             self._reset_t = tf.t_s
@@ -372,18 +357,7 @@ class VioBackend:
                     gtsam.Point2(*pp), self.pix_noise, X(kk), tr.key, self.K, self.body_P_cam))
         for tid in [t for t in self._tracks if t not in seen]:
             del self._tracks[tid]  # lost tracks: their factors stay, no new ones
-        before = np.asarray(self._state.pose().translation())
         self._update(g, vals, stamps)
-        # A keyframe already estimated does not move far when one more comes: on eight
-        # recorded flights the previous keyframe moved 0.16 m at most in an update (median
-        # 1-6 mm). In the failures it was the whole window moving together (a slide of the
-        # unobservable position, 0.35 m, then 0.8, then 3.6 m in three updates at a turn
-        # with 12-25 landmarks): such an update is refused and the estimator restarts at the
-        # IMU's prediction (a new reset_counter), as VINS-Mono's failure detection does.
-        if self.estimate.exists(X(k - 1)) and np.linalg.norm(
-                np.asarray(self.estimate.atPose3(X(k - 1)).translation()) - before) \
-                > c.max_revision_m:
-            raise _ImplausibleUpdateError(pred)
         self._k = k
         self._t_kf = tf.t_s
         self._take_estimate()

@@ -44,11 +44,7 @@ class TrackerConfig:
     grid: tuple[int, int] = (4, 3)  # columns, rows of detection cells
     min_distance_px: int = 15
     quality: float = 0.01  # Shi-Tomasi quality level
-    # 15 x 15 px KLT window (was 21): on eight recorded 640 x 480 flights (veg bench vio's
-    # and the same worlds at seed 1) the ATE fell in seven (slow maze 0.057 -> 0.044 m,
-    # field 0.43 -> 0.35 m; the hall 0.110 -> 0.124 m) and KLT costs less. Through camera
-    # blackouts it slid the window twice in six runs until VioConfig.max_revision_m
-    klt_window: int = 15
+    klt_window: int = 21
     klt_levels: int = 3
     fb_max_px: float = 1.0
     ransac_px: float = 1.0

@@ -1,6 +1,6 @@
-"""VIO health: init until a landmark exists, lost for a second after a failed or refused
-update (with a new reset_counter), and the estimate held by the zero-velocity update at rest
-(only with tracks to show the rest: a black frame is no evidence)."""
+"""VIO health: init until a landmark exists, lost for a second after a failed update (with
+a new reset_counter), and the estimate held by the zero-velocity update at rest (only with
+tracks to show the rest: a black frame is no evidence)."""
 
 from __future__ import annotations
 
@@ -47,40 +47,6 @@ def test_health_states_and_reset_counter(monkeypatch):
     _at_rest(vio, 2.6, 3.8)
     s = vio.add_frame(_frame(3.8))
     assert s.tracking == "init" and s.reset_counter == 1  # lost only for a second
-
-
-def test_an_update_that_slides_estimated_keyframes_is_refused_for_the_imus_prediction(
-        monkeypatch):
-    """A window whose keyframes all move by a metre in one update (the unobservable position
-    sliding) is not taken: the estimator restarts at the IMU's prediction, reset_counter up."""
-    import gtsam
-    from gtsam.symbol_shorthand import X
-
-    vio = VioBackend(sitl_calibration())
-    _at_rest(vio, 0.0, 0.6)
-    vio.add_frame(_frame(0.6))
-    _at_rest(vio, 0.6, 1.1)
-    assert vio.add_frame(_frame(1.1, n_tracked=50)).reset_counter == 0
-    real, slid = vio._update, []
-
-    def sliding_update(graph, values, stamps):
-        real(graph, values, stamps)
-        if slid:
-            return
-        est = gtsam.Values(vio.estimate)
-        for k in range(3):
-            if est.exists(X(k)):
-                p = est.atPose3(X(k))
-                moved = np.asarray(p.translation()) + np.array([1.0, 0.0, 0.0])
-                est.update(X(k), gtsam.Pose3(p.rotation(), moved))
-        vio.estimate = est
-        slid.append(True)
-
-    monkeypatch.setattr(vio, "_update", sliding_update)
-    _at_rest(vio, 1.1, 1.6)
-    s = vio.add_frame(_frame(1.6))
-    assert slid and s.reset_counter == 1 and s.tracking == "lost"
-    assert np.linalg.norm(s.pos) < 0.05  # at rest all along: the IMU's word, not the slide
 
 
 def test_depth_sigma_is_small_with_baseline_across_the_ray_and_large_along_it():
