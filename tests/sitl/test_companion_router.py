@@ -374,7 +374,11 @@ def test_companion_vio_is_the_fcs_position_source_without_mocap(tmp_path):
     try:
         scanner = FrameScanner()
         deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and not healthy_after:
+        healthy_at_s = None
+        # Listen on for 3 s once healthy: the first estimate or two can make the FC's vision
+        # healthy, and stopping the companion at once raced its count of estimates sent.
+        while time.monotonic() < deadline and (
+                healthy_at_s is None or time.monotonic() - healthy_at_s < 3.0):
             try:
                 data, _ = gcs.recvfrom(65536)
             except TimeoutError:
@@ -385,8 +389,8 @@ def test_companion_vio_is_the_fcs_position_source_without_mocap(tmp_path):
                     ok = bool(m.onboard_control_sensors_health & vision_bit)
                     if healthy_before is None:
                         healthy_before = ok
-                    elif ok:
-                        healthy_after = True
+                    elif ok and not healthy_after:
+                        healthy_after, healthy_at_s = True, time.monotonic()
                 elif m.get_type() == "STATUSTEXT" and m.get_srcComponent() == 197:
                     texts.append(m.text)
     finally:
