@@ -425,7 +425,7 @@ def _cmd_faces(args: argparse.Namespace) -> int:
 
     from companion.bench.results import print_table
     from companion.vision.facedb import FaceDB, crops_from_folder, evaluate
-    from companion.vision.faces import FaceAligner
+    from companion.vision.faces import FEW_PEOPLE_FOR_CALIBRATION, FaceAligner
 
     if args.action == "eval":
         r = evaluate(Path(args.dir), args.enroll, args.unknown, args.splits, args.seed)
@@ -453,6 +453,13 @@ def _cmd_faces(args: argparse.Namespace) -> int:
         print(f"enrolled {len(crops)} faces of {args.name} into {db.path}"
               + (f"; no face found in {len(missed)}: " + ", ".join(p.name for p in missed)
                  if missed else ""))
+        people = len(db.counts())
+        if people < FEW_PEOPLE_FOR_CALIBRATION:
+            print(f"warning: {people} people enrolled; the unknown-face threshold is "
+                  "calibrated by leaving each enrolled person out, and with fewer than "
+                  f"{FEW_PEOPLE_FOR_CALIBRATION} it lets through more strangers (ORL: 8-31 % "
+                  "with 3-12 people, 3 % with 20): enrol more people to calibrate it",
+                  file=sys.stderr)
     elif args.action == "list":
         counts = db.counts()
         if not counts:

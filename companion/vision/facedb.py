@@ -177,14 +177,13 @@ def evaluate(root: Path, enroll_per_person: int = 5, unknown_people: int = 10,
         for name, c in tests:
             if c is None:
                 continue
-            who, _ = next(answers)
+            who, *_ = next(answers)
             right += who == name
-            d2 = model._d2(model.project(c[None]), model.class_means)[0]
-            near += known[int(d2.argmin())] == name
+            near += known[int(model.nearest(c[None])[0])] == name
         acc.append(right / len(tests))
         closed.append(near / len(tests))
         imp = [c for n in unknown for c in faces[n] if c is not None]
-        fp.append(sum(who is not None for who, _ in model.identify(np.array(imp))) / len(imp)
+        fp.append(sum(who is not None for who, *_ in model.identify(np.array(imp))) / len(imp)
                   if imp else float("nan"))
     return {"people": len(people), "images": n_images,
             "faces_detected": sum(c is not None for v in faces.values() for c in v),

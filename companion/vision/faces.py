@@ -1,5 +1,6 @@
-"""Face recognition: Haar detection -> aligned 128 x 128 crop -> PCA eigenfaces ->
-Mahalanobis distance to each enrolled person, with a calibrated unknown-rejection threshold.
+"""Face recognition: Haar detection -> aligned 128 x 128 crop -> PCA eigenfaces (+ Fisher's
+discriminant) -> Mahalanobis distance to each enrolled person, with a calibrated
+unknown-rejection threshold.
 
 * Detection: OpenCV's Haar frontal-face cascade (Viola & Jones 2001) on the grey image with a
   replicated border (a face that fills its image, as in a tight crop, leaves the cascade no
@@ -9,23 +10,31 @@ Mahalanobis distance to each enrolled person, with a calibrated unknown-rejectio
   transform onto fixed eye points) was tried and dropped: it found both eyes in 2/3 of the
   ORL faces only, and the mix of eye-aligned and box-aligned crops lowered the closed-set
   accuracy from 97 % to 94 %.
-* Model: PCA on the enrolled crops and their mirror images (virtual samples; on ORL, ``veg
-  faces eval``, 10 splits: false positives 4.8 % -> 3.9 %, closed-set accuracy 96.7 % ->
-  97.6 %, accuracy with rejection 80.7 % -> 80.3 %) (eigenfaces, Turk & Pentland 1991;
-  ``cv2.PCACompute2``),
-  then in that subspace the distance of a face to a person's mean under the pooled
-  within-person covariance, shrunk toward its diagonal (Mahalanobis; the shrinkage keeps it
-  invertible with a few images per person). The face is the nearest person if the squared
-  distance is under the threshold, else unknown.
+* Model: each enrolled crop and eight warped copies of it (shifted 4 px, turned 6 deg,
+  scaled 6 %: virtual samples of the Haar box's jitter), averaged down to 32 x 32, then PCA
+  (eigenfaces, Turk & Pentland 1991) and, in that subspace, the pooled within-person
+  covariance shrunk toward its diagonal (Mahalanobis; the shrinkage keeps it invertible
+  with a few images per person). With three or more people enrolled, Fisher's C - 1
+  discriminant directions of the whitened space are kept (Fisherfaces, Belhumeur et al.
+  1997), where the Mahalanobis distance is Euclidean; with fewer, the whole PCA subspace.
+  The face is the nearest person if its rejection score is under the threshold, else
+  unknown. The score is the nearest squared distance over the median of the others' (a
+  stranger is about as far from every enrolled person; one person enrolled: the distance).
+  On ORL (``veg faces eval``, 10 splits, 20 people enrolled with 5 images, 10 strangers):
+  accuracy with rejection 80.3 % -> 89.0 %, false positives 3.9 % -> 2.9 %, closed-set
+  accuracy 97.6 % -> 98.5 % against PCA on the 128 x 128 crop and its mirror image with
+  the plain distance (mirror images, kept with that model, raised the false positives to
+  4.7 % with this one; the 32 x 32 features change no figure and fit 10 x faster).
 * Threshold: calibrated on the enrolled faces alone (no test data), leaving one person out
   at a time: a model fitted on the others sees that person's faces as an unknown person's,
-  and the threshold accepts ``target_fp`` of those distances. (Distances of training faces,
-  or of faces whose person is still in the model, are far too optimistic.)
+  and the threshold accepts ``target_fp`` of those scores. (Scores of training faces, or of
+  faces whose person is still in the model, are far too optimistic.)
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -93,63 +102,147 @@ class FaceAligner:
         return [(box, self.crop(gray, box)) for box in self.detect(gray)]
 
 
+FEATURE_PX = 32  # the crop averaged down to this before PCA (module docstring)
+# virtual samples per enrolled face: (dx_px, dy_px, rotation_deg, scale) on the 128 px crop
+VIRTUAL_WARPS = ((-4, -4, 0, 1.0), (-4, 4, 0, 1.0), (4, -4, 0, 1.0), (4, 4, 0, 1.0),
+                 (0, 0, -6, 1.0), (0, 0, 6, 1.0), (0, 0, 0, 0.94), (0, 0, 0, 1.06))
+MIN_PEOPLE_DISCRIMINANT = 3  # Fisher's subspace and the cohort score need this many people
+# Below this many people the leave-one-person-out threshold rests on too few strangers:
+# ORL, people s1..sN enrolled with 5 images, s21..s30 as strangers: 3 people 31 % false
+# positives, 5: 8 %, 8: 16 %, 12: 9 % (20 people, ``veg faces eval``: 2.9 %).
+FEW_PEOPLE_FOR_CALIBRATION = 20
+
+
+def virtual_samples(crops: np.ndarray) -> np.ndarray:
+    """Each crop followed by its VIRTUAL_WARPS copies (shifted, rotated, scaled): the Haar box
+    jitters by a few pixels and degrees from image to image, and five enrolled images alone
+    leave the within-person covariance blind to that."""
+    c = CROP_PX / 2
+    out = [np.asarray(crops)]
+    for dx, dy, deg, scale in VIRTUAL_WARPS:
+        m = cv2.getRotationMatrix2D((c, c), deg, scale)
+        m[:, 2] += (dx, dy)
+        out.append(np.array([cv2.warpAffine(x, m, (CROP_PX, CROP_PX), flags=cv2.INTER_LINEAR,
+                                            borderMode=cv2.BORDER_REPLICATE) for x in crops]))
+    return np.concatenate(out)
+
+
+def _features(crops: np.ndarray) -> np.ndarray:
+    """(N, FEATURE_PX**2) float32 vectors of (N, CROP_PX, CROP_PX) crops."""
+    crops = np.asarray(crops)
+    small = [cv2.resize(x, (FEATURE_PX, FEATURE_PX), interpolation=cv2.INTER_AREA)
+             for x in crops]
+    return np.asarray(small, dtype=np.float32).reshape(len(crops), -1)
+
+
+def _pca(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Mean, eigenvectors (rows) and eigenvalues of the samples ``x`` (N, P), largest first.
+
+    Through the N x N Gram matrix when N <= P (Turk & Pentland 1991, eq. 6: the eigenvectors
+    of A A^T map to those of A^T A): 0.2 s for 900 x 1024 here, where cv2.PCACompute2's
+    P x P covariance takes 8 s."""
+    mean = x.mean(axis=0, dtype=np.float64)
+    a = (x - mean).astype(np.float64)
+    if len(a) <= a.shape[1]:
+        vals, u = np.linalg.eigh(a @ a.T)
+        order = np.argsort(vals)[::-1]
+        vals, u = np.maximum(vals[order], 0.0), u[:, order]
+        keep = vals > vals[0] * 1e-10
+        vecs = (u[:, keep].T @ a) / np.sqrt(vals[keep])[:, None]
+        vals = vals[keep]
+    else:
+        vals, vecs = np.linalg.eigh(a.T @ a)
+        order = np.argsort(vals)[::-1]
+        vals, vecs = np.maximum(vals[order], 0.0), vecs[:, order].T
+    return mean.astype(np.float32), vecs.astype(np.float32), vals / max(len(a) - 1, 1)
+
+
+def rejection_score(d2: np.ndarray) -> np.ndarray:
+    """Per face (row of squared distances to each person): with 2 or more people the nearest
+    distance over the median of the others' (a stranger is about as far from everyone, an
+    enrolled face far nearer its own person than the rest: a cohort normalisation like Lowe's
+    ratio test); with one person the nearest squared distance itself."""
+    d2 = np.atleast_2d(d2)
+    if d2.shape[1] < 2:
+        return d2[:, 0].copy()
+    s = np.sort(np.where(np.isfinite(d2), d2, np.nan), axis=1)  # a person with no faces: NaN
+    with warnings.catch_warnings():  # no second person with faces: NaN, never accepted
+        warnings.simplefilter("ignore", RuntimeWarning)
+        rest = np.nanmedian(s[:, 1:], axis=1)
+    return s[:, 0] / np.maximum(rest, 1e-12)
+
+
 @dataclass
 class FaceModel:
-    """Eigenfaces + Mahalanobis classifier fitted on enrolled crops (module docstring)."""
+    """Eigenfaces (+ Fisher's subspace) and Mahalanobis classifier on enrolled crops (module
+    docstring)."""
 
-    mean: np.ndarray  # (P,) mean face
-    basis: np.ndarray  # (k, P) eigenfaces
+    mean: np.ndarray  # (P,) mean feature vector
+    basis: np.ndarray  # (k, P) eigenfaces, or eigenfaces times the discriminant transform
     class_means: np.ndarray  # (C, k)
-    precision: np.ndarray  # (k, k) inverse of the shrunk within-person covariance
-    threshold: float  # squared distance above which a face is unknown
+    precision: np.ndarray  # (k, k) inverse of the within-person covariance in that space
+    threshold: float  # rejection score above which a face is unknown
     names: list[str]
+    cohort: bool = False  # True: rejection_score's ratio; False: the nearest distance
 
     @classmethod
     def fit(cls, crops: np.ndarray, labels: np.ndarray, names: list[str],
             variance: float = 0.95, shrinkage: float = 0.1, target_fp: float = 0.02,
             folds: int = 5) -> FaceModel:
-        """Fit on enrolled crops; the threshold by ``folds``-fold cross-validation on them."""
+        """Fit on enrolled crops; the threshold calibrated on them (module docstring)."""
         model = cls._fit(crops, labels, names, variance, shrinkage)
         model.threshold = cls._calibrate(crops, labels, names, variance, shrinkage,
-                                         target_fp, folds)
+                                         target_fp, folds, model.cohort)
         return model
 
     @classmethod
     def _fit(cls, crops, labels, names, variance, shrinkage) -> FaceModel:
         """PCA keeping ``variance`` of the variance (at most N - C components, so that the
-        within-person covariance has the samples it needs), then the class statistics."""
-        x = np.asarray(crops).reshape(len(crops), -1).astype(np.float32)
-        labels = np.asarray(labels)
-        n, n_cls = len(x), len(names)
+        within-person covariance has the samples it needs), the class statistics, and with
+        MIN_PEOPLE_DISCRIMINANT people or more Fisher's C - 1 discriminant directions."""
+        crops, labels = np.asarray(crops), np.asarray(labels)
+        n, n_cls = len(crops), len(names)
         if n_cls < 1 or n < n_cls + 1:
             raise VegError(f"faces: {n} enrolled faces of {n_cls} people are too few "
                            "(at least one more face than people)")
-        # each enrolled face also enrols its mirror image (a virtual sample: faces are
-        # close to symmetric, so it adds pose and lighting variation of the same person)
-        mirrored = np.asarray(crops)[:, :, ::-1].reshape(n, -1).astype(np.float32)
-        x, labels, n = np.concatenate([x, mirrored]), np.concatenate([labels, labels]), 2 * n
-        mean, vecs, vals = cv2.PCACompute2(x, mean=None)
-        vals = vals.ravel()
+        x = _features(virtual_samples(crops))
+        labels = np.tile(labels, len(x) // n)
+        n = len(x)
+        mean, vecs, vals = _pca(x)
         cum = np.cumsum(vals) / vals.sum()
         k = int(min(np.searchsorted(cum, variance) + 1, max(n - n_cls, 1), len(vals)))
         basis = vecs[:k]
         z = (x - mean) @ basis.T
-        cm = np.array([z[labels == c].mean(axis=0) if np.any(labels == c)
-                       else np.full(k, np.inf) for c in range(n_cls)])
-        seen = labels[np.isfinite(cm[labels, 0])]
+        present = np.array([np.any(labels == c) for c in range(n_cls)])
+        cm = np.array([z[labels == c].mean(axis=0) if present[c] else np.full(k, np.inf)
+                       for c in range(n_cls)])
         resid = z - cm[labels]
-        sw = resid.T @ resid / max(n - len(np.unique(seen)), 1)
+        sw = resid.T @ resid / max(n - int(present.sum()), 1)
         sw = (1 - shrinkage) * sw + shrinkage * np.diag(np.diag(sw))
         sw += 1e-6 * np.trace(sw) / k * np.eye(k)
-        return cls(mean.ravel(), basis, cm, np.linalg.inv(sw), math.inf, list(names))
+        cohort = int(present.sum()) >= MIN_PEOPLE_DISCRIMINANT
+        if not cohort:
+            return cls(mean.ravel(), basis, cm, np.linalg.inv(sw), math.inf, list(names))
+        # Fisherfaces (Belhumeur, Hespanha & Kriegman 1997): whiten the within-person
+        # covariance, keep the C - 1 directions the people's means spread along; in them the
+        # Mahalanobis distance is Euclidean. The PCA noise directions that whitening would
+        # blow up are dropped, which is what keeps strangers far from everyone.
+        ev, evec = np.linalg.eigh(sw)
+        whiten = evec / np.sqrt(ev)
+        spread = (cm[present] - cm[present].mean(axis=0)) @ whiten
+        _, _, vt = np.linalg.svd(spread, full_matrices=False)
+        t = whiten @ vt[:int(present.sum()) - 1].T
+        cm_t = np.where(present[:, None], np.nan_to_num(cm, posinf=0.0) @ t, np.inf)
+        return cls(mean.ravel(), (basis.T @ t).T.astype(np.float32), cm_t, np.eye(t.shape[1]),
+                   math.inf, list(names), cohort=True)
 
     @classmethod
-    def _calibrate(cls, crops, labels, names, variance, shrinkage, target_fp,
-                   folds) -> float:
-        """Squared-distance threshold that accepts ``target_fp`` of impostors: each enrolled
-        person in turn is left out of a model fitted on the others, and the distances of
-        their faces to the nearest remaining person are what an unknown face would give.
-        With one person only: 99 % of the genuine distances of faces held out by folds."""
+    def _calibrate(cls, crops, labels, names, variance, shrinkage, target_fp, folds,
+                   cohort) -> float:
+        """Rejection-score threshold that accepts ``target_fp`` of impostors: each enrolled
+        person in turn is left out of a model fitted on the others, and their faces' scores
+        against the remaining people are what an unknown face would give. With one person
+        only: 99 % of the genuine distances of faces held out by folds."""
         labels = np.asarray(labels)
         people = np.unique(labels)
         if len(people) >= 2:
@@ -159,10 +252,11 @@ class FaceModel:
                 rest = labels[~out]
                 if len(rest) < len(np.unique(rest)) + 1:
                     continue
-                m = cls._fit(crops[~out], rest, names, variance, shrinkage)
+                keep = np.unique(rest)  # the model fitted on the others knows only them
+                remap = np.searchsorted(keep, rest)
+                m = cls._fit(crops[~out], remap, [names[i] for i in keep], variance, shrinkage)
                 d2 = m._d2(m.project(crops[out]), m.class_means)
-                d2[:, c] = np.inf
-                impostor += d2.min(axis=1).tolist()
+                impostor += (rejection_score(d2) if cohort else d2.min(axis=1)).tolist()
             if impostor:
                 return float(np.quantile(impostor, target_fp))
         fold = np.arange(len(labels)) % folds
@@ -184,21 +278,23 @@ class FaceModel:
         return np.einsum("nck,kl,ncl->nc", d, self.precision, d)
 
     def project(self, crops: np.ndarray) -> np.ndarray:
-        """Eigenface coordinates of (N, CROP_PX, CROP_PX) crops."""
-        x = np.asarray(crops, dtype=np.float32).reshape(len(crops), -1)
-        return (x - self.mean) @ self.basis.T
+        """Model-space coordinates of (N, CROP_PX, CROP_PX) crops."""
+        return (_features(crops) - self.mean) @ self.basis.T
 
-    def identify(self, crops: np.ndarray) -> list[tuple[str | None, float]]:
-        """(name or None for unknown, squared Mahalanobis distance) per crop."""
+    def nearest(self, crops: np.ndarray) -> np.ndarray:
+        """Index of the nearest enrolled person per crop (no rejection: closed set)."""
+        return self._d2(self.project(crops), self.class_means).argmin(axis=1)
+
+    def identify(self, crops: np.ndarray) -> list[tuple[str | None, float, float]]:
+        """Per crop: (name or None for unknown, rejection score: at most ``threshold`` to be
+        named, squared Mahalanobis distance to the nearest person)."""
         if len(crops) == 0:
             return []
         d2 = self._d2(self.project(crops), self.class_means)
         best = d2.argmin(axis=1)
-        out = []
-        for i, c in enumerate(best):
-            d = float(d2[i, c])
-            out.append((self.names[c] if d <= self.threshold else None, d))
-        return out
+        score = rejection_score(d2) if self.cohort else d2.min(axis=1)
+        return [(self.names[c] if s <= self.threshold else None, float(s), float(d2[i, c]))
+                for i, (c, s) in enumerate(zip(best, score, strict=True))]
 
 
 def image_files(folder: Path) -> list[Path]:

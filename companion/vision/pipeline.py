@@ -95,9 +95,9 @@ class VisionPipeline:
         if not found:
             return out
         (bx, by, bw, bh), face = found[0]
-        (name, d2), = self.faces.identify(face[None])
+        (name, score, d2), = self.faces.identify(face[None])
         # a 0..1 score for the GCS: 1 at the person's mean, exp(-1/2) ~ 0.61 at the threshold
-        conf = float(np.exp(-0.5 * d2 / max(self.faces.threshold, 1e-9)))
+        conf = float(np.exp(-0.5 * score / max(self.faces.threshold, 1e-9)))
         ox, oy = d.box[0], d.box[1]
         rows.append(LogRow(time_us, frame_number, "face", name or "unknown", conf,
                            (ox + bx, oy + by, ox + bx + bw, oy + by + bh), track_id, veh,

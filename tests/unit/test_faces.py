@@ -9,7 +9,15 @@ import pytest
 from companion.errors import VegError
 from companion.vision.data import shared_data
 from companion.vision.facedb import FORMAT_VERSION, FaceDB, crops_from_folder
-from companion.vision.faces import CROP_PX, FaceAligner, FaceModel, image_files, read_gray
+from companion.vision.faces import (
+    CROP_PX,
+    FaceAligner,
+    FaceModel,
+    _pca,
+    image_files,
+    read_gray,
+    rejection_score,
+)
 
 ORL = shared_data() / "faces" / "orl_faces"
 needs_orl = pytest.mark.skipif(not ORL.is_dir(), reason=f"ORL faces absent: {ORL}")
@@ -60,13 +68,35 @@ def test_eigenfaces_recognise_enrolled_people_and_reject_most_strangers():
     enrol = np.arange(len(y)) % 10 < 5  # images 1-5 enrolled, 6-10 tested
     model = FaceModel.fit(x[enrol], y[enrol], known)
     answers = model.identify(x[~enrol])
-    right = sum(who == known[c] for (who, _), c in zip(answers, y[~enrol], strict=True))
+    right = sum(who == known[c] for (who, *_), c in zip(answers, y[~enrol], strict=True))
     assert right / len(answers) >= 0.5  # generous: veg faces eval measures it (open set)
-    d2 = model._d2(model.project(x[~enrol]), model.class_means)
-    assert np.mean(d2.argmin(axis=1) == y[~enrol]) >= 0.9  # nearest person
+    assert model.cohort  # ten people: Fisher's subspace and the cohort score
+    assert np.mean(model.nearest(x[~enrol]) == y[~enrol]) >= 0.9  # nearest person
     strangers, _ = _orl([f"s{i}" for i in range(21, 26)], 10)
-    accepted = sum(who is not None for who, _ in model.identify(strangers))
+    accepted = sum(who is not None for who, *_ in model.identify(strangers))
     assert accepted / len(strangers) <= 0.2
+
+
+def test_the_rejection_score_is_the_nearest_over_the_median_of_the_others():
+    d2 = np.array([[1.0, 10.0, 12.0, 20.0],  # near one person: enrolled-looking
+                   [9.0, 10.0, 11.0, 12.0],  # about as far from everyone: a stranger
+                   [2.0, np.inf, np.inf, np.inf]])  # nobody else has faces: never named
+    score = rejection_score(d2)
+    assert score[0] == pytest.approx(1.0 / 12.0) and score[1] == pytest.approx(9.0 / 11.0)
+    assert np.isnan(score[2]) and not score[2] <= 1e9
+    assert rejection_score(np.array([[3.0], [4.0]])).tolist() == [3.0, 4.0]  # one person
+
+
+@pytest.mark.parametrize("n", [5, 40])  # fewer samples than pixels (Gram matrix), and more
+def test_pca_matches_the_covariance_eigendecomposition(n):
+    x = np.random.default_rng(1).normal(size=(n, 12)).astype(np.float32) * np.arange(1, 13)
+    mean, vecs, vals = _pca(x)
+    c = np.cov(x.astype(np.float64), rowvar=False)
+    ref = np.sort(np.linalg.eigvalsh(c))[::-1][:len(vals)]
+    assert np.allclose(mean, x.mean(axis=0), atol=1e-5)
+    assert np.allclose(vals, ref, rtol=1e-4)
+    assert np.allclose(vecs @ vecs.T, np.eye(len(vals)), atol=1e-4)  # orthonormal rows
+    assert np.allclose(c @ vecs[0], vals[0] * vecs[0], rtol=1e-3, atol=1e-3)
 
 
 def test_too_few_faces_are_refused():
@@ -108,3 +138,22 @@ def test_enrolling_a_folder_reports_images_without_a_face(tmp_path):
     cv2.imwrite(str(folder / "wall.png"), np.full((112, 92), 128, np.uint8))
     crops, missed = crops_from_folder(folder, FaceAligner())
     assert len(crops) == 3 and [p.name for p in missed] == ["wall.png"]
+
+
+def test_enrolling_few_people_warns_that_strangers_get_through(tmp_path, capsys):
+    import cv2
+    import skimage.data
+
+    from companion.cli.main import main
+
+    folder = tmp_path / "eileen"
+    folder.mkdir()
+    face = cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2GRAY)
+    cv2.imwrite(str(folder / "a.png"), face)
+    cv2.imwrite(str(folder / "b.png"), cv2.flip(face, 1))
+    cv2.imwrite(str(folder / "c.png"), cv2.GaussianBlur(face, (0, 0), 1.5))
+    assert main(["faces", "enroll", "eileen", str(folder), "--db",
+                 str(tmp_path / "f.npz")]) == 0
+    out = capsys.readouterr()
+    assert "enrolled 3 faces of eileen" in out.out
+    assert "warning: 1 people enrolled" in out.err and "enrol more people" in out.err
