@@ -172,6 +172,11 @@ def rejection_score(d2: np.ndarray) -> np.ndarray:
     return s[:, 0] / np.maximum(rest, 1e-12)
 
 
+def _scores(d2: np.ndarray, cohort: bool) -> np.ndarray:
+    """The score a model rejects by: rejection_score's ratio (cohort) or the nearest distance."""
+    return rejection_score(d2) if cohort else d2.min(axis=1)
+
+
 @dataclass
 class FaceModel:
     """Eigenfaces (+ Fisher's subspace) and Mahalanobis classifier on enrolled crops (module
@@ -256,7 +261,7 @@ class FaceModel:
                 remap = np.searchsorted(keep, rest)
                 m = cls._fit(crops[~out], remap, [names[i] for i in keep], variance, shrinkage)
                 d2 = m._d2(m.project(crops[out]), m.class_means)
-                impostor += (rejection_score(d2) if cohort else d2.min(axis=1)).tolist()
+                impostor += _scores(d2, cohort).tolist()
             if impostor:
                 return float(np.quantile(impostor, target_fp))
         fold = np.arange(len(labels)) % folds
@@ -292,7 +297,7 @@ class FaceModel:
             return []
         d2 = self._d2(self.project(crops), self.class_means)
         best = d2.argmin(axis=1)
-        score = rejection_score(d2) if self.cohort else d2.min(axis=1)
+        score = _scores(d2, self.cohort)
         return [(self.names[c] if s <= self.threshold else None, float(s), float(d2[i, c]))
                 for i, (c, s) in enumerate(zip(best, score, strict=True))]
 
