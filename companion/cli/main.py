@@ -425,7 +425,11 @@ def _cmd_faces(args: argparse.Namespace) -> int:
 
     from companion.bench.results import print_table
     from companion.vision.facedb import FaceDB, crops_from_folder, evaluate
-    from companion.vision.faces import FEW_PEOPLE_FOR_CALIBRATION, FaceAligner
+    from companion.vision.faces import (
+        ENOUGH_BACKGROUND_PEOPLE,
+        FEW_PEOPLE_FOR_CALIBRATION,
+        FaceAligner,
+    )
 
     if args.action == "eval":
         r = evaluate(Path(args.dir), args.enroll, args.unknown, args.splits, args.seed)
@@ -447,25 +451,29 @@ def _cmd_faces(args: argparse.Namespace) -> int:
     db = FaceDB(Path(args.db))
     if args.action == "enroll":
         crops, missed = crops_from_folder(Path(args.dir), FaceAligner())
-        db.add(args.name, crops)
+        db.add(args.name, crops, background=True if args.background else None)
         db.model()  # refuses (clear error) before anything is written if it cannot fit
         db.save()
-        print(f"enrolled {len(crops)} faces of {args.name} into {db.path}"
+        role = " (background: calibrates, never named)" if args.name in db.background else ""
+        print(f"enrolled {len(crops)} faces of {args.name}{role} into {db.path}"
               + (f"; no face found in {len(missed)}: " + ", ".join(p.name for p in missed)
                  if missed else ""))
         people = len(db.counts())
-        if people < FEW_PEOPLE_FOR_CALIBRATION:
-            print(f"warning: {people} people enrolled; the unknown-face threshold is "
-                  "calibrated by leaving each enrolled person out, and with fewer than "
-                  f"{FEW_PEOPLE_FOR_CALIBRATION} it lets through more strangers (ORL: 8-31 % "
-                  "with 3-12 people, 3 % with 20): enrol more people to calibrate it",
+        if people < FEW_PEOPLE_FOR_CALIBRATION and len(db.background) < ENOUGH_BACKGROUND_PEOPLE:
+            print(f"warning: {people} people enrolled, {len(db.background)} of them "
+                  "background; the unknown-face threshold is calibrated by leaving each "
+                  f"person out, and with fewer than {FEW_PEOPLE_FOR_CALIBRATION} it lets "
+                  "through more strangers (ORL: 8-31 % with 3-12 people, 3 % with 20, none "
+                  f"with {ENOUGH_BACKGROUND_PEOPLE} background people): enrol "
+                  f"{ENOUGH_BACKGROUND_PEOPLE} or more people who are not on the watch list "
+                  "with --background",
                   file=sys.stderr)
     elif args.action == "list":
         counts = db.counts()
         if not counts:
             print(f"nobody enrolled in {db.path}")
         for name, n in counts.items():
-            print(f"{name}\t{n} faces")
+            print(f"{name}\t{n} faces" + ("\tbackground" if name in db.background else ""))
     elif args.action == "remove":
         n = db.remove(args.name)
         db.save()
@@ -672,6 +680,9 @@ def build_parser() -> argparse.ArgumentParser:
     q = fsub.add_parser("enroll", help="add a person from a folder of their images")
     q.add_argument("name")
     q.add_argument("dir")
+    q.add_argument("--background", action="store_true",
+                   help="a person not on the watch list: calibrates the unknown-face "
+                        "threshold, never named")
     q2 = fsub.add_parser("list", help="the people enrolled")
     q3 = fsub.add_parser("remove", help="remove a person")
     q3.add_argument("name")

@@ -2,7 +2,8 @@
 (``veg faces eval``).
 
 The store is one ``.npz`` file: the aligned crops (uint8, N x 128 x 128), their person
-index, the names and a format version. The model (companion.vision.faces.FaceModel) is
+index, the names, the background people (enrolled to calibrate the unknown-face threshold,
+never named; version 2) and a format version. The model (companion.vision.faces.FaceModel) is
 fitted from it when it is needed, so enrolling or removing a person never leaves a model
 that disagrees with the crops. Writes go to a temporary file renamed over the old one: a
 kill at any moment leaves the old store or the new one, never half of one.
@@ -21,7 +22,8 @@ import numpy as np
 from companion.errors import VegError
 from companion.vision.faces import CROP_PX, FaceAligner, FaceModel, image_files, read_gray
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READS_VERSIONS = (1, 2)  # version 1: no background people
 DEFAULT_DB = Path(os.environ.get("VEG_FACES_DB", Path.home() / ".veg" / "faces.npz"))
 
 
@@ -33,6 +35,7 @@ class FaceDB:
         self.names: list[str] = []
         self.crops = np.zeros((0, CROP_PX, CROP_PX), dtype=np.uint8)
         self.labels = np.zeros(0, dtype=np.int32)
+        self.background: set[str] = set()
         self._model: FaceModel | None = None
         if self.path.exists():
             self._load()
@@ -41,11 +44,13 @@ class FaceDB:
         try:
             with np.load(self.path, allow_pickle=False) as z:
                 version = int(z["format_version"])
-                if version != FORMAT_VERSION:
+                if version not in READS_VERSIONS:
                     raise VegError(f"face database {self.path}: format version {version}, this "
-                                   f"Veg reads version {FORMAT_VERSION}; enroll the people "
-                                   "again into a new file (--db)")
+                                   f"Veg reads versions {', '.join(map(str, READS_VERSIONS))}; "
+                                   "enroll the people again into a new file (--db)")
                 self.names = json.loads(str(z["names"]))
+                if version >= 2:
+                    self.background = set(json.loads(str(z["background"])))
                 self.crops = z["crops"]
                 self.labels = z["labels"]
         except VegError:
@@ -65,7 +70,8 @@ class FaceDB:
             with os.fdopen(fd, "wb") as f:
                 np.savez_compressed(f, format_version=FORMAT_VERSION,
                                     names=json.dumps(self.names), crops=self.crops,
-                                    labels=self.labels)
+                                    labels=self.labels,
+                                    background=json.dumps(sorted(self.background)))
                 f.flush()
                 os.fsync(f.fileno())
             os.replace(tmp, self.path)
@@ -77,8 +83,10 @@ class FaceDB:
         """Faces enrolled per person."""
         return {n: int(np.sum(self.labels == i)) for i, n in enumerate(self.names)}
 
-    def add(self, name: str, crops: np.ndarray) -> None:
-        """Add crops of ``name`` (a new person or more faces of one enrolled)."""
+    def add(self, name: str, crops: np.ndarray, background: bool | None = None) -> None:
+        """Add crops of ``name`` (a new person or more faces of one enrolled); ``background``
+        True or False sets whether the person is a background one (None: unchanged, and
+        False for a new person)."""
         if not name or not name.strip():
             raise VegError("faces: the person's name is empty")
         if len(crops) == 0:
@@ -88,6 +96,8 @@ class FaceDB:
         idx = self.names.index(name)
         self.crops = np.concatenate([self.crops, np.asarray(crops, dtype=np.uint8)])
         self.labels = np.concatenate([self.labels, np.full(len(crops), idx, dtype=np.int32)])
+        if background is not None:
+            (self.background.add if background else self.background.discard)(name)
         self._model = None
 
     def remove(self, name: str) -> int:
@@ -101,13 +111,15 @@ class FaceDB:
         self.crops, self.labels = self.crops[keep], self.labels[keep]
         self.labels = np.where(self.labels > idx, self.labels - 1, self.labels).astype(np.int32)
         del self.names[idx]
+        self.background.discard(name)
         self._model = None
         return removed
 
     def model(self) -> FaceModel:
         """The classifier fitted on everything enrolled (cached until the store changes)."""
         if self._model is None:
-            self._model = FaceModel.fit(self.crops, self.labels, self.names)
+            self._model = FaceModel.fit(self.crops, self.labels, self.names,
+                                        background=frozenset(self.background))
         return self._model
 
 

@@ -111,6 +111,9 @@ MIN_PEOPLE_DISCRIMINANT = 3  # Fisher's subspace and the cohort score need this 
 # ORL, people s1..sN enrolled with 5 images, s21..s30 as strangers: 3 people 31 % false
 # positives, 5: 8 %, 8: 16 %, 12: 9 % (20 people, ``veg faces eval``: 2.9 %).
 FEW_PEOPLE_FOR_CALIBRATION = 20
+# Background people (enrolled, never named) fix that: 1-5 people on the watch list with 5-19
+# ORL people as background named none of the 100 strangers s21..s30.
+ENOUGH_BACKGROUND_PEOPLE = 10
 
 
 def virtual_samples(crops: np.ndarray) -> np.ndarray:
@@ -189,15 +192,21 @@ class FaceModel:
     threshold: float  # rejection score above which a face is unknown
     names: list[str]
     cohort: bool = False  # True: rejection_score's ratio; False: the nearest distance
+    background: frozenset[str] = frozenset()  # enrolled to calibrate, never named
 
     @classmethod
     def fit(cls, crops: np.ndarray, labels: np.ndarray, names: list[str],
             variance: float = 0.95, shrinkage: float = 0.1, target_fp: float = 0.02,
-            folds: int = 5) -> FaceModel:
-        """Fit on enrolled crops; the threshold calibrated on them (module docstring)."""
+            folds: int = 5, background: frozenset[str] = frozenset()) -> FaceModel:
+        """Fit on enrolled crops; the threshold calibrated on them (module docstring).
+
+        People in ``background`` are modelled and calibrated on like the others, but a face
+        nearest to one of them is unknown: enrolling people who are not on the watch list
+        gives the threshold the strangers it needs (FEW_PEOPLE_FOR_CALIBRATION)."""
         model = cls._fit(crops, labels, names, variance, shrinkage)
         model.threshold = cls._calibrate(crops, labels, names, variance, shrinkage,
                                          target_fp, folds, model.cohort)
+        model.background = frozenset(background)
         return model
 
     @classmethod
@@ -291,15 +300,17 @@ class FaceModel:
         return self._d2(self.project(crops), self.class_means).argmin(axis=1)
 
     def identify(self, crops: np.ndarray) -> list[tuple[str | None, float, float]]:
-        """Per crop: (name or None for unknown, rejection score: at most ``threshold`` to be
-        named, squared Mahalanobis distance to the nearest person)."""
+        """Per crop: (name, or None for unknown or a background person; rejection score: at
+        most ``threshold`` to be named; squared Mahalanobis distance to the nearest person)."""
         if len(crops) == 0:
             return []
         d2 = self._d2(self.project(crops), self.class_means)
         best = d2.argmin(axis=1)
         score = _scores(d2, self.cohort)
-        return [(self.names[c] if s <= self.threshold else None, float(s), float(d2[i, c]))
-                for i, (c, s) in enumerate(zip(best, score, strict=True))]
+        named = [s <= self.threshold and self.names[c] not in self.background
+                 for c, s in zip(best, score, strict=True)]
+        return [(self.names[c] if ok else None, float(s), float(d2[i, c]))
+                for i, (c, s, ok) in enumerate(zip(best, score, named, strict=True))]
 
 
 def image_files(folder: Path) -> list[Path]:

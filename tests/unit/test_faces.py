@@ -118,6 +118,16 @@ def test_the_store_round_trips_and_refuses_other_versions(tmp_path):
     assert set(again.labels.tolist()) == {0}
     with pytest.raises(VegError, match="'zoe' is not enrolled"):
         again.remove("zoe")
+    again.add("cy", rng.integers(0, 255, (2, CROP_PX, CROP_PX), dtype=np.uint8),
+              background=True)
+    again.save()
+    assert FaceDB(tmp_path / "faces.npz").background == {"cy"}
+    again.remove("cy")
+    assert again.background == set()
+    np.savez(tmp_path / "v1.npz", format_version=1, names='["ann"]',  # before backgrounds
+             crops=np.zeros((2, CROP_PX, CROP_PX), np.uint8), labels=np.zeros(2, np.int32))
+    v1 = FaceDB(tmp_path / "v1.npz")
+    assert v1.counts() == {"ann": 2} and v1.background == set()
     np.savez(tmp_path / "old.npz", format_version=FORMAT_VERSION + 1, names="[]",
              crops=np.zeros((0, CROP_PX, CROP_PX), np.uint8), labels=np.zeros(0, np.int32))
     with pytest.raises(VegError, match=f"format version {FORMAT_VERSION + 1}"):
@@ -156,4 +166,36 @@ def test_enrolling_few_people_warns_that_strangers_get_through(tmp_path, capsys)
                  str(tmp_path / "f.npz")]) == 0
     out = capsys.readouterr()
     assert "enrolled 3 faces of eileen" in out.out
-    assert "warning: 1 people enrolled" in out.err and "enrol more people" in out.err
+    assert "warning: 1 people enrolled, 0 of them background" in out.err
+    assert "--background" in out.err
+    assert main(["faces", "enroll", "crowd", str(folder), "--background", "--db",
+                 str(tmp_path / "f.npz")]) == 0
+    assert "crowd (background: calibrates, never named)" in capsys.readouterr().out
+    assert main(["faces", "list", "--db", str(tmp_path / "f.npz")]) == 0
+    assert capsys.readouterr().out.splitlines() == ["eileen\t3 faces",
+                                                    "crowd\t3 faces\tbackground"]
+
+
+@needs_orl
+def test_background_people_calibrate_a_small_watch_list_and_are_never_named(tmp_path):
+    watch = ["s1", "s2", "s3"]
+    background = [f"s{i}" for i in range(11, 21)]
+    db = FaceDB(tmp_path / "faces.npz")
+    tests = {}
+    for name in watch + background:
+        x, _ = _orl([name], 10)
+        if name in watch:
+            db.add(name, x[:5])
+            tests[name] = x[5:]
+        else:
+            db.add(name, x, background=True)
+    db.save()
+    model = FaceDB(tmp_path / "faces.npz").model()  # the role survives the store
+    assert model.background == frozenset(background)
+    right = sum(who == name for name, x in tests.items() for who, *_ in model.identify(x))
+    assert right >= 0.5 * 15
+    strangers, _ = _orl([f"s{i}" for i in range(21, 31)], 10)
+    named = [who for who, *_ in model.identify(strangers)]
+    assert sum(w is not None for w in named) <= 0.1 * len(strangers)  # 31 % without them
+    x, _ = _orl(["s11"], 10)
+    assert all(who is None for who, *_ in model.identify(x))  # enrolled, never named
