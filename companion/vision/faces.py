@@ -112,7 +112,8 @@ MIN_PEOPLE_DISCRIMINANT = 3  # Fisher's subspace and the cohort score need this 
 # positives, 5: 8 %, 8: 16 %, 12: 9 % (20 people, ``veg faces eval``: 2.9 %).
 FEW_PEOPLE_FOR_CALIBRATION = 20
 # Background people (enrolled, never named) fix that: 1-5 people on the watch list with 5-19
-# ORL people as background named none of the 100 strangers s21..s30.
+# ORL people as background named none of the 100 strangers s21..s30 (and 20-92 % of the
+# watched people's test faces: fewest with one person watched).
 ENOUGH_BACKGROUND_PEOPLE = 10
 
 
