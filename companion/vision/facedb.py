@@ -185,13 +185,14 @@ def evaluate(root: Path, enroll_per_person: int = 5, unknown_people: int = 10,
         t1 = time.perf_counter()
         answers = iter(model.identify(np.array(ok)) if ok else [])
         id_ms.append((time.perf_counter() - t1) / max(len(ok), 1) * 1e3)
+        nearest = iter(model.nearest(np.array(ok)) if ok else [])
         right = near = 0
         for name, c in tests:
             if c is None:
                 continue
             who, *_ = next(answers)
             right += who == name
-            near += known[int(model.nearest(c[None])[0])] == name
+            near += known[int(next(nearest))] == name
         acc.append(right / len(tests))
         closed.append(near / len(tests))
         imp = [c for n in unknown for c in faces[n] if c is not None]

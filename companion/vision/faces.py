@@ -308,10 +308,9 @@ class FaceModel:
         d2 = self._d2(self.project(crops), self.class_means)
         best = d2.argmin(axis=1)
         score = _scores(d2, self.cohort)
-        named = [s <= self.threshold and self.names[c] not in self.background
-                 for c, s in zip(best, score, strict=True)]
-        return [(self.names[c] if ok else None, float(s), float(d2[i, c]))
-                for i, (c, s, ok) in enumerate(zip(best, score, named, strict=True))]
+        return [(self.names[c] if s <= self.threshold and self.names[c] not in self.background
+                 else None, float(s), float(d2[i, c]))
+                for i, (c, s) in enumerate(zip(best, score, strict=True))]
 
 
 def image_files(folder: Path) -> list[Path]:
