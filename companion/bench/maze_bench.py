@@ -119,7 +119,7 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
              "deviation_mean_m": float(np.mean(dev)), "deviation_max_m": float(np.max(dev)),
              "time_s": out.t_end_s - t0, "collisions": collisions, "collision_points": hits,
              "hard_contacts": sim.vehicle.hard_contacts, "landing_offset_m": offset,
-             "replans": nav.replans, "switches": nav.switches}
+             "replans": nav.replans, "switches": nav.switches, "doubts": nav.doubts}
         if vio is not None:
             err = np.array(vio.errors_m) if vio.errors_m else np.array([math.nan])
             m.update({"vio_error_mean_m": float(np.mean(err)),
@@ -161,7 +161,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
                  if r.get("collision_points") else ""), flush=True)
     ok = [r for r in results if r["success"]]
     key = ("path_m", "shortest_m", "deviation_mean_m", "deviation_max_m", "time_s",
-           "collisions", "replans", "vio_error_mean_m", "vio_error_max_m", "vio_resets",
+           "collisions", "replans", "doubts", "vio_error_mean_m", "vio_error_max_m", "vio_resets",
            "vio_relocalisations")
 
     def mean(name, rows=results):

@@ -142,9 +142,10 @@ class OccupancyGrid:
                 if math.hypot(cn - n_m, ce - e_m) <= radius_m:
                     self.logodds[r, c] = max(self.logodds[r, c] + L_MISS, L_MIN)
 
-    def occupied(self) -> np.ndarray:
-        """Cells believed occupied."""
-        return self.logodds > self.occupied_logodds
+    def occupied(self, min_logodds: float | None = None) -> np.ndarray:
+        """Cells believed occupied (with ``min_logodds``: only those held more firmly than
+        that; n hits on a cell no ray has crossed give it n * L_HIT)."""
+        return self.logodds > max(self.occupied_logodds, min_logodds or 0.0)
 
     def known(self) -> np.ndarray:
         """Cells with any evidence (the rest is unknown)."""
@@ -155,11 +156,13 @@ class OccupancyGrid:
         (and unknown cells too, unless ``unknown_is_free``: optimistic planning)."""
         return self.clearance_m(unknown_is_free) <= radius_m + 1e-9
 
-    def clearance_m(self, unknown_is_free: bool = True) -> np.ndarray:
+    def clearance_m(self, unknown_is_free: bool = True,
+                    min_logodds: float | None = None) -> np.ndarray:
         """Distance from each cell's centre to the nearest occupied cell's centre [m] (and
-        to the nearest unknown one too, unless ``unknown_is_free``); inf with none."""
-        return clearance(self.occupied() if unknown_is_free else self.occupied() | ~self.known(),
-                         self.spec.cell_m)
+        to the nearest unknown one too, unless ``unknown_is_free``); inf with none.
+        ``min_logodds``: count only the cells held occupied more firmly (see occupied)."""
+        occ = self.occupied(min_logodds)
+        return clearance(occ if unknown_is_free else occ | ~self.known(), self.spec.cell_m)
 
 
 def clearance(occupied: np.ndarray, cell_m: float) -> np.ndarray:

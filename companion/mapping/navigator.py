@@ -27,6 +27,19 @@ obstacle (a waypoint drawn next to something the map has only now seen) is moved
 nearest free cell within ``goal_snap_m``; ``leg.goal`` is where the leg ends; a start in the
 margin is left by the shortest way out first.
 
+With ``doubt_hits`` (a map from VIO's landmarks), a goal that no way leads to is not given
+up at once: the walls held by at most that many hits are doubted, and the leg is planned as
+if they were unseen. The governor then treats the cells only the doubt makes free as unseen
+(the vehicle creeps up to them, the gaze turns to them), so the camera looks again: rays to
+what lies behind clear a false wall, more hits confirm a real one, and the leg ends as
+before (a real wall doubted is a wall the vehicle creeps up to at ``creep_m_s`` and then
+confirms: about half of a VIO map's real wall cells hold no more than 3 hits too). Why: a
+landmark on a wall's end, seen against the wall behind it, is placed beyond the end along
+the ray, and two or three such hits closed the only way round it (``veg bench maze --nav
+vio``, seeds 13 and 17: each a doorway shut by two cells of 2-3 hits). ROS's move_base
+clears its costmap in a like recovery behaviour; here only weak evidence is doubted, and
+only when nothing else leaves a way.
+
 Paths keep ``prefer_clearance_m`` (0.5 m) from obstacles where the corridors allow and the
 radius (0.35 m) only where they do not (planner.clearance_path): a vehicle that loses a rotor
 strays up to ~0.6 m in the first second, and one flying 0.35 m from a wall had no room for it
@@ -42,7 +55,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from companion.mapping.grid import OccupancyGrid
+from companion.mapping.grid import L_HIT, OccupancyGrid
 from companion.mapping.planner import clearance_path, shortest_path
 from companion.mapping.trajectory import Trajectory, shortcut, supercover, time_path
 
@@ -76,7 +89,8 @@ class Navigator:
                  goal_snap_m: float = 0.5, look_ahead_m: float = 0.8,
                  require_seen: bool = True,
                  prefer_clearance_m: float = PREFERRED_CLEARANCE_M,
-                 creep_m_s: float = 0.0, gaze_unseen: bool = False) -> None:
+                 creep_m_s: float = 0.0, gaze_unseen: bool = False,
+                 doubt_hits: int = 0) -> None:
         self.grid = grid
         self.gaze_unseen = gaze_unseen
         self.v_max = v_max_m_s
@@ -93,6 +107,11 @@ class Navigator:
         # the least speed into unseen space: a monocular map (VIO) grows only while the
         # camera translates (parallax), so waiting for it to be seen can wait forever
         self.creep_m_s = creep_m_s
+        # walls held by at most this many hits are doubted when nothing else leaves a way
+        # to the goal (module notes; 0: never)
+        self.doubt_hits = doubt_hits
+        self.doubting = False  # the current leg goes through doubted walls
+        self.doubts = 0  # plans that needed doubted walls
         self.leg: _Leg | None = None
         self.reason = ""
         self.replans = 0
@@ -101,7 +120,8 @@ class Navigator:
         self.heading_hint: float | None = None
         self.acc_ff = (0.0, 0.0, 0.0)  # acceleration feed-forward of the last setpoint
         self._next_replan_s = 0.0
-        self._clearance: dict[bool, tuple[int, np.ndarray]] = {}  # known_only -> (version, m)
+        # (known_only, doubting) -> (map version, clearance)
+        self._clearance: dict[tuple[bool, bool], tuple[int, np.ndarray]] = {}
         self._blocked_key: tuple | None = None
         self._blocked: np.ndarray | None = None
         self.map_version = 0  # bump after changing the grid (update_map does)
@@ -115,19 +135,39 @@ class Navigator:
         self.map_version += 1
         return used
 
+    def _firm_logodds(self) -> float | None:
+        """While doubting: the log-odds a wall needs not to be doubted (halfway between
+        ``doubt_hits`` hits and one more); else None (every occupied cell counts)."""
+        return (self.doubt_hits + 0.5) * L_HIT if self.doubting else None
+
     def clearance(self) -> np.ndarray:
         """Distance from each cell to the nearest obstacle [m] (with ``known_only``, to the
-        nearest unseen cell too), cached until the map changes."""
-        version, dist = self._clearance.get(self.known_only, (-1, None))
+        nearest unseen cell too; while doubting, doubted walls are not obstacles), cached
+        until the map changes."""
+        key = (self.known_only, self.doubting)
+        version, dist = self._clearance.get(key, (-1, None))
         if version != self.map_version:
-            dist = self.grid.clearance_m(unknown_is_free=not self.known_only)
-            self._clearance[self.known_only] = (self.map_version, dist)
+            dist = self.grid.clearance_m(unknown_is_free=not self.known_only,
+                                         min_logodds=self._firm_logodds())
+            self._clearance[key] = (self.map_version, dist)
         return dist
+
+    def unseen(self) -> np.ndarray:
+        """Cells nobody has seen; while doubting, also the cells only the doubt makes free
+        (within the radius of a doubted wall): the governor slows for them and the gaze
+        turns to them, so the vehicle creeps up to the doubted wall and looks again."""
+        unseen = self.grid.logodds == 0.0
+        if self.doubting:
+            self.doubting = False
+            as_is = self.clearance()
+            self.doubting = True
+            unseen |= (as_is <= self.radius_m + 1e-9) & ~self.blocked()
+        return unseen
 
     def blocked(self) -> np.ndarray:
         """The inflated grid: cells within the navigator's radius of an obstacle (cached
-        until the map, the radius or ``known_only`` changes)."""
-        key = (self.map_version, self.radius_m, self.known_only)
+        until the map, the radius, ``known_only`` or doubting changes)."""
+        key = (self.map_version, self.radius_m, self.known_only, self.doubting)
         if self._blocked_key != key:
             self._blocked = self.clearance() <= self.radius_m + 1e-9
             self._blocked_key = key
@@ -189,6 +229,22 @@ class Navigator:
             pts = np.vstack([start_ne, pts])
         return pts, "", (0.0 if exit_ne == tuple(start_ne) else math.dist(start_ne, exit_ne))
 
+    def _plan_doubting(self, start_ne: tuple[float, float], goal_ne: tuple[float, float]
+                       ) -> tuple[np.ndarray | None, str, float]:
+        """:meth:`_plan_xy` on the map as it is; when that leaves no way and ``doubt_hits``
+        is set, again with the walls of at most that many hits doubted (``doubting`` says
+        which plan it is; the reason is the first plan's)."""
+        self.doubting = False
+        out = self._plan_xy(start_ne, goal_ne)
+        if out[0] is None and self.doubt_hits:
+            self.doubting = True
+            doubted = self._plan_xy(start_ne, goal_ne)
+            if doubted[0] is not None:
+                self.doubts += 1
+                return doubted
+            self.doubting = False
+        return out
+
     def route(self, start_ne: np.ndarray, goal_ne: np.ndarray,
               clearance_m: float | None = None, known_only: bool = False,
               prefer_m: float | None = None) -> np.ndarray | None:
@@ -198,7 +254,8 @@ class Navigator:
         ``known_only``, through cells seen free only (no optimism about unknown space); None
         when there is none (a :data:`companion.fdi.emergency.RoutePlanner`)."""
         start, goal = tuple(map(float, start_ne)), tuple(map(float, goal_ne))
-        kept = self.radius_m, self.prefer_clearance_m, self.known_only
+        kept = self.radius_m, self.prefer_clearance_m, self.known_only, self.doubting
+        self.doubting = False
         if clearance_m is not None:
             self.radius_m = clearance_m
         if prefer_m is not None:
@@ -207,21 +264,26 @@ class Navigator:
         try:
             return self._plan_xy(start, goal)[0]
         finally:
-            self.radius_m, self.prefer_clearance_m, self.known_only = kept
+            self.radius_m, self.prefer_clearance_m, self.known_only, self.doubting = kept
 
     def reachable(self, start_ne: tuple[float, float], goal_ne: tuple[float, float]
                   ) -> str | None:
         """Why ``goal_ne`` cannot be reached from ``start_ne`` (None when it can)."""
-        pts, why, _ = self._plan_xy(start_ne, goal_ne)
+        kept, self.doubting = self.doubting, False
+        try:
+            pts, why, _ = self._plan_xy(start_ne, goal_ne)
+        finally:
+            self.doubting = kept
         return None if pts is not None else why
 
     def plan(self, now_s: float, pos_ned: tuple[float, float, float],
              goal_ned: tuple[float, float, float]) -> bool:
         """Start a leg from ``pos_ned`` to ``goal_ned``; False (and ``reason``) if impossible."""
+        self.doubting = False
         snapped = self.snap(*goal_ned[:2])
         if snapped is not None:
             goal_ned = (snapped[0], snapped[1], goal_ned[2])
-        pts, why, exit_m = self._plan_xy(pos_ned[:2], goal_ned[:2])
+        pts, why, exit_m = self._plan_doubting(pos_ned[:2], goal_ned[:2])
         if pts is None:
             self.leg, self.reason = None, why
             return False
@@ -262,7 +324,7 @@ class Navigator:
 
     def _seen_distance(self, leg: _Leg, horizon_m: float) -> float:
         """Distance along the path to the first unseen cell (``horizon_m`` if none before)."""
-        known = self.grid.logodds != 0.0
+        known = ~self.unseen()
         here = leg.traj.position_at(leg.s)
         step = self.grid.spec.cell_m * 0.5
         d = step
@@ -279,12 +341,13 @@ class Navigator:
         self._next_replan_s = now_s + self.replan_period_s
         here = leg.traj.position_at(leg.s)
         remaining = leg.traj.length_m - leg.s
-        invalid = self._remaining_blocked(leg)
         goal = self.snap(*leg.goal[:2]) or leg.goal[:2]
-        if goal != tuple(leg.goal[:2]):
-            invalid = True  # the end of the leg is no longer a free place
+        moved = goal != tuple(leg.goal[:2])  # the end of the leg is no longer a free place
+        if moved:
             leg.goal = (goal[0], goal[1], leg.goal[2])
-        pts, why, exit_m = self._plan_xy(tuple(here), goal)
+        pts, why, exit_m = self._plan_doubting(tuple(here), goal)
+        # is the current path still free, on the map the new plan was made on?
+        invalid = moved or self._remaining_blocked(leg)
         if pts is None:
             if invalid:
                 self.leg, self.reason = None, why
@@ -329,13 +392,13 @@ class Navigator:
         g = self.grid
         cell = g.spec.cell_m
         k = math.ceil((self.radius_m + 0.1) / cell)
+        unseen = self.unseen()
         d = 0.3
         while d <= GAZE_HORIZON_M and leg.s + d < leg.traj.length_m:
             r0, c0 = g.cell(*leg.traj.position_at(leg.s + d))
             rows = slice(max(r0 - k, 0), max(r0 + k + 1, 0))
             cols = slice(max(c0 - k, 0), max(c0 + k + 1, 0))
-            patch = g.logodds[rows, cols]
-            rr, cc = np.nonzero(patch == 0.0)
+            rr, cc = np.nonzero(unseen[rows, cols])
             if len(rr) >= 3:  # the centre at the mean (fractional) row and column
                 return g.center(rows.start + float(np.mean(rr)), cols.start + float(np.mean(cc)))
             d += 2 * cell

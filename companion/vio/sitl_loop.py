@@ -47,11 +47,18 @@ VIO_OCCUPIED_LOGODDS = 1.2
 VIO_CREEP_M_S = 0.2
 
 
+#: walls of at most this many hits are doubted (looked at again) when no other way is left
+VIO_DOUBT_HITS = 3
+
+
 def vio_navigator_options() -> dict:
     """Navigator settings for a map from VIO's landmarks: creep into unseen space at
-    VIO_CREEP_M_S and turn the camera toward unseen cells beside the path ahead
-    (Navigator ``gaze_unseen``: the wall ends a forward camera passes without parallax)."""
-    return {"creep_m_s": VIO_CREEP_M_S, "gaze_unseen": True}
+    VIO_CREEP_M_S, turn the camera toward unseen cells beside the path ahead (Navigator
+    ``gaze_unseen``: the wall ends a forward camera passes without parallax), and doubt walls
+    of at most VIO_DOUBT_HITS hits when nothing else leaves a way (``doubt_hits``: a landmark
+    on a wall's end, seen against the wall behind it, is placed beyond the end and closed
+    the way round it in ``veg bench maze --nav vio`` seeds 13 and 17)."""
+    return {"creep_m_s": VIO_CREEP_M_S, "gaze_unseen": True, "doubt_hits": VIO_DOUBT_HITS}
 
 
 def vio_grid(grid):

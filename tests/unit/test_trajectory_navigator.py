@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.mapping.grid import GridSpec, OccupancyGrid
+from companion.mapping.grid import L_HIT, L_MAX, GridSpec, OccupancyGrid
 from companion.mapping.navigator import GAZE_MAX_OFF_RAD, Navigator
 from companion.mapping.planner import shortest_path
 from companion.mapping.trajectory import line_of_sight, shortcut, supercover, time_path
@@ -212,3 +212,53 @@ def test_gaze_turns_the_camera_toward_unseen_cells_beside_the_path_ahead():
     nav = Navigator(grid, v_max_m_s=1.0, a_max_m_s2=1.0, gaze_unseen=True)
     assert nav.plan(0.0, (1.0, 4.0, -1.0), (7.0, 4.0, -1.0))
     assert abs(nav.heading_hint) < 0.05
+
+
+def _doorway(hits_in_door):
+    """A wall across an 8 x 8 m map at n = 4 m, seen well (saturated), with a 1.4 m doorway
+    at e = 3.3 .. 4.7 m that two cells of ``hits_in_door`` hits each close (landmarks placed
+    beyond a wall's end); the rest of the map seen free."""
+    grid = OccupancyGrid(GridSpec(size_m=(8.0, 8.0)), occupied_logodds=1.2)
+    _seen_except(grid, lambda n, e: False)
+    row = grid.cell(4.0, 0.0)[0]
+    grid.logodds[row, :] = L_MAX
+    door = slice(grid.cell(0.0, 3.3)[1], grid.cell(0.0, 4.7)[1])
+    grid.logodds[row, door] = 0.0
+    for e in (3.75, 4.25):
+        grid.logodds[row, grid.cell(0.0, e)[1]] = hits_in_door * L_HIT
+    return grid
+
+
+def test_walls_of_few_hits_are_doubted_when_nothing_else_leaves_a_way():
+    start, goal = (1.0, 4.0, -1.0), (7.0, 4.0, -1.0)
+    nav = Navigator(_doorway(2), creep_m_s=0.2)  # without doubt: the doorway is shut
+    assert not nav.plan(0.0, start, goal) and "no path" in nav.reason
+    nav = Navigator(_doorway(2), creep_m_s=0.2, doubt_hits=3)
+    assert nav.plan(0.0, start, goal) and nav.doubting and nav.doubts == 1
+    # within the radius of the doubted cells is unseen to the governor: the vehicle slows
+    # 0.4 m before (n = 3.65 - 0.4) and creeps on ...
+    trace, t = _follow(nav, 0.0, 5.0)
+    speeds = np.linalg.norm(np.diff(trace[:, :2], axis=0), axis=1) / 0.05
+    assert nav.waits > 0 and 3.4 < trace[-1][0] < 3.9
+    assert speeds[trace[1:, 0] > 3.4].max() < 0.2 + 1e-6
+    # ... and looks again: more hits confirm the wall, and the leg ends short of it
+    for _ in range(2):
+        nav.update_map(np.array([[4.02, 3.75, -1.0], [4.02, 4.25, -1.0]]),
+                       (trace[-1][0], 4.0, -1.0))
+    _follow(nav, t, 2.0)
+    assert nav.leg is None and "no path" in nav.reason and not nav.doubting
+    # a firm wall (4 hits) is not doubted at all
+    nav = Navigator(_doorway(4), creep_m_s=0.2, doubt_hits=3)
+    assert not nav.plan(0.0, start, goal) and nav.doubts == 0
+
+
+def test_a_doubted_wall_that_rays_clear_is_flown_through_as_free_space():
+    grid = _doorway(2)
+    nav = Navigator(grid, v_max_m_s=1.0, a_max_m_s2=1.0, creep_m_s=0.2, doubt_hits=3)
+    assert nav.plan(0.0, (1.0, 4.0, -1.0), (7.0, 4.0, -1.0)) and nav.doubting
+    _, t = _follow(nav, 0.0, 3.0)
+    for _ in range(6):  # rays to the far side pass through the doubted cell
+        nav.update_map(np.array([[7.9, 3.75, 0.0], [7.9, 4.25, 0.0]]), (2.5, 4.0, -1.0))
+    trace, t_end = _follow(nav, t, 30.0)
+    assert not nav.doubting  # the map leaves a way again: planned on it as it is
+    assert nav.done(t_end) and trace[-1][0] == pytest.approx(7.0)
