@@ -62,11 +62,13 @@ def _true_shortest_m(world, start_ne, radius_m) -> float:
 
 
 def trial(seed: int, out_dir=None, clearance_m: float | None = None,
-          nav_source: str = "mocap", relocalise: bool = True) -> dict:
+          nav_source: str = "mocap", relocalise: bool = True, objects: bool = False) -> dict:
     """One maze flight; returns its metrics. ``clearance_m``: the legs' preferred clearance
     from obstacles (None: the navigator's default, shortest paths at its radius);
     ``nav_source``: ``mocap`` (ground-truth position and landmarks) or ``vio`` (the
-    companion's VIO component on the rendered camera, no ground truth in the loop)."""
+    companion's VIO component on the rendered camera, no ground truth in the loop);
+    ``objects`` (with ``vio``): the people the detector sees, placed on VIO's pose, are
+    obstacles in the map too (companion.mapping.objects)."""
     from companion.mapping.navigator import PREFERRED_CLEARANCE_M, Navigator
     from companion.mission.executor import MissionExecutor
     from companion.mission.protocol import MissionStore
@@ -96,7 +98,9 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
         ex = MissionExecutor(MissionStore(mission=_items(world, origin)), origin, 0.8,
                              navigator=nav)
         if vio_on:
-            vio = sitl_loop.SitlVio(sim, "maze", seed, navigator=nav, relocalise=relocalise)
+            vio = sitl_loop.SitlVio(sim, "maze", seed, navigator=nav, relocalise=relocalise,
+                                    detector=sitl_loop.obstacle_detector() if objects
+                                    else None)
             sim.ticks_hook.insert(0, vio)
         if not (sitl_loop.wait_vio_position(sim) if vio_on else sim.wait_healthy(5)):
             return {"seed": seed, "success": 0, "reason": "estimator not healthy"}
@@ -125,7 +129,8 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
             m.update({"vio_error_mean_m": float(np.mean(err)),
                       "vio_error_max_m": float(np.max(err)),
                       "vio_resets": vio.vio.reset_counter,
-                      "vio_relocalisations": vio.relocalisations})
+                      "vio_relocalisations": vio.relocalisations,
+                      "objects_marked": vio.objects_marked})
         if out_dir is not None:
             plot_flight(out_dir / f"trial_{seed:03d}.png", world, sim.log,
                         np.array([world.start[:2], world.goal]), grid, out.commanded,
@@ -140,18 +145,18 @@ def trial(seed: int, out_dir=None, clearance_m: float | None = None,
 
 def run(quick: bool = False, seed: int = 0, trials: int | None = None,
         clearance_m: float | None = None, nav_source: str = "mocap",
-        relocalise: bool = True) -> dict[str, float]:
+        relocalise: bool = True, objects: bool = False) -> dict[str, float]:
     """Fly the trials, print the table beside the paper's, write JSON and figures.
     ``clearance_m``: the legs' preferred clearance (None: the navigator's default);
     ``nav_source``: ``mocap`` or ``vio`` (see :func:`trial`); ``relocalise``: VIO keeps
-    its keyframe database."""
+    its keyframe database; ``objects``: detected people are map obstacles (see trial)."""
     from companion.missionrun import collision_text
 
     n = trials or (3 if quick else 20)
     out_dir = RESULTS_DIR / "bench" / "maze"
     results = []
     for k in range(n):
-        r = trial(seed + k, out_dir, clearance_m, nav_source, relocalise)
+        r = trial(seed + k, out_dir, clearance_m, nav_source, relocalise, objects)
         results.append(r)
         print(f"trial {k + 1}/{n} (seed {seed + k}): "
               f"{'success' if r['success'] else 'FAILED ' + r.get('reason', '')} "
@@ -162,7 +167,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
     ok = [r for r in results if r["success"]]
     key = ("path_m", "shortest_m", "deviation_mean_m", "deviation_max_m", "time_s",
            "collisions", "replans", "doubts", "vio_error_mean_m", "vio_error_max_m", "vio_resets",
-           "vio_relocalisations")
+           "vio_relocalisations", "objects_marked")
 
     def mean(name, rows=results):
         vals = [r[name] for r in rows if name in r and np.isfinite(r[name])]
@@ -173,7 +178,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
     m: dict[str, float] = {"trials": n, "successes": len(ok), "success_rate": len(ok) / n,
                            "leg_clearance_m": clearance_m or PREFERRED_CLEARANCE_M,
                            "stage_ground_truth_in_loop": int(nav_source == "mocap"),
-                           "relocalizations": math.nan}
+                           "relocalizations": math.nan, "objects_in_map": int(objects)}
     for name in key:
         m[f"{name}_mean"] = mean(name)
     m["deviation_max_m_worst"] = max((r.get("deviation_max_m", math.nan) for r in results),
@@ -189,7 +194,8 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
             if name in r:
                 m[f"seed{r['seed']}_{name}"] = r[name]
     stage = ("mocap + ground-truth landmarks" if nav_source == "mocap" else
-             "VIO in the loop, no ground truth; map from VIO's landmarks")
+             "VIO in the loop, no ground truth; map from VIO's landmarks"
+             + (" and the people the detector sees" if objects else ""))
     vio_row = (["VIO error vs truth (mean of means / worst)",
                 f"{m['vio_error_mean_m_mean']:.3f} / "
                 f"{max(r.get('vio_error_max_m', math.nan) for r in results):.3f} m", "-"]

@@ -65,6 +65,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if args.name != "maze" or args.nav != "vio":
             raise VegError("--no-reloc applies to `veg bench maze --nav vio`")
         kwargs["relocalise"] = False
+    if args.objects:
+        if args.name != "maze" or args.nav != "vio":
+            raise VegError("--objects applies to `veg bench maze --nav vio`")
+        kwargs["objects"] = True
     for opt in ("coco", "faces"):
         if getattr(args, opt):
             if args.name != "vision":
@@ -566,6 +570,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-reloc", action="store_true",
                    help="maze --nav vio: VIO without its keyframe database (no "
                         "relocalisation), for comparison")
+    p.add_argument("--objects", action="store_true",
+                   help="maze --nav vio: the people the detector sees are obstacles in the "
+                        "map too (companion.mapping.objects)")
     p.add_argument("--clearance", type=float, default=0.0,
                    help="maze, faults: the mission legs' preferred clearance from obstacles "
                         "[m] (default the navigator's 0.5; 0.35: shortest paths at its radius)")

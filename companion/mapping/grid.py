@@ -130,17 +130,37 @@ class OccupancyGrid:
         keep = (rr >= 0) & (rr < rows) & (cc >= 0) & (cc < cols)
         return rr[keep], cc[keep]
 
-    def mark_free(self, n_m: float, e_m: float, radius_m: float) -> None:
-        """Free-space evidence for a disc: where the vehicle is, nothing else is (the camera
-        never sees the cells under and behind itself)."""
+    def _disc(self, n_m: float, e_m: float, radius_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of the cells whose centres lie within ``radius_m`` of (n, e)."""
         r0, c0 = self.cell(n_m, e_m)
         k = math.ceil(radius_m / self.spec.cell_m)
         rows, cols = self.logodds.shape
-        for r in range(max(r0 - k, 0), min(r0 + k + 1, rows)):
-            for c in range(max(c0 - k, 0), min(c0 + k + 1, cols)):
-                cn, ce = self.center(r, c)
-                if math.hypot(cn - n_m, ce - e_m) <= radius_m:
-                    self.logodds[r, c] = max(self.logodds[r, c] + L_MISS, L_MIN)
+        r_lo, c_lo = max(r0 - k, 0), max(c0 - k, 0)  # clipped to the grid (may be empty)
+        rr, cc = np.mgrid[r_lo:max(min(r0 + k + 1, rows), r_lo),
+                          c_lo:max(min(c0 + k + 1, cols), c_lo)]
+        o, c = self.spec.origin_ne, self.spec.cell_m
+        inside = np.hypot(o[0] + (rr + 0.5) * c - n_m, o[1] + (cc + 0.5) * c - e_m) <= radius_m
+        return rr[inside], cc[inside]
+
+    def line_occupied(self, from_ne: tuple[float, float], to_ne: tuple[float, float]) -> bool:
+        """Does the line from ``from_ne`` to ``to_ne`` (that end's cell excluded) cross a cell
+        believed occupied?"""
+        rr, cc = self._ray_before(self.cell(*from_ne), *self.cell(*to_ne))
+        return bool(self.occupied()[rr, cc].any())
+
+    def mark_free(self, n_m: float, e_m: float, radius_m: float) -> None:
+        """Free-space evidence for a disc: where the vehicle is, nothing else is (the camera
+        never sees the cells under and behind itself)."""
+        disc = self._disc(n_m, e_m, radius_m)
+        self.logodds[disc] = np.maximum(self.logodds[disc] + L_MISS, L_MIN)
+
+    def mark_footprint(self, n_m: float, e_m: float, radius_m: float) -> int:
+        """Hit evidence for a disc: an object's footprint where the detector sees it (an
+        object with no texture, or one that moves, gives VIO no landmarks to map); returns
+        the cells marked."""
+        disc = self._disc(n_m, e_m, radius_m)
+        self.logodds[disc] = np.minimum(self.logodds[disc] + L_HIT, L_MAX)
+        return len(disc[0])
 
     def occupied(self, min_logodds: float | None = None) -> np.ndarray:
         """Cells believed occupied (with ``min_logodds``: only those held more firmly than

@@ -135,6 +135,26 @@ class Navigator:
         self.map_version += 1
         return used
 
+    def add_object(self, n: float, e: float, radius_m: float,
+                   seen_from_ne: tuple[float, float] | None = None) -> int:
+        """Fuse an object the detector sees (its footprint centre and radius) into the grid
+        as an obstacle (see OccupancyGrid.mark_footprint); returns the cells marked. Seen
+        from ``seen_from_ne``, a footprint behind a mapped wall is refused (0): the camera
+        cannot see the floor there, so the box's ground point is wrong."""
+        g = self.grid
+        if seen_from_ne is not None:
+            reach = math.dist(seen_from_ne, (n, e))
+            near = reach - radius_m - g.spec.cell_m  # the ray before the footprint's edge
+            if near > 0:
+                k = near / max(reach, 1e-9)
+                end = (seen_from_ne[0] + k * (n - seen_from_ne[0]),
+                       seen_from_ne[1] + k * (e - seen_from_ne[1]))
+                if g.line_occupied(seen_from_ne, end):
+                    return 0
+        marked = g.mark_footprint(n, e, radius_m)
+        self.map_version += 1
+        return marked
+
     def _firm_logodds(self) -> float | None:
         """While doubting: the log-odds a wall needs not to be doubted (halfway between
         ``doubt_hits`` hits and one more); else None (every occupied cell counts)."""

@@ -61,6 +61,15 @@ def vio_navigator_options() -> dict:
     return {"creep_m_s": VIO_CREEP_M_S, "gaze_unseen": True, "doubt_hits": VIO_DOUBT_HITS}
 
 
+def obstacle_detector():
+    """Veg's shipped detector, filtered to the classes that are obstacles in the map
+    (companion.mapping.objects.FOOTPRINT_RADIUS_M), for SitlVio's ``detector``."""
+    from companion.mapping.objects import FOOTPRINT_RADIUS_M
+    from companion.vision.detector import DEFAULT_MODEL, Detector, DetectorConfig
+
+    return Detector.load(DEFAULT_MODEL, cfg=DetectorConfig(classes=tuple(FOOTPRINT_RADIUS_M)))
+
+
 def vio_grid(grid):
     """An empty occupancy grid like ``grid`` for VIO's landmarks (two hits per wall)."""
     from companion.mapping.grid import OccupancyGrid
@@ -80,7 +89,10 @@ class SitlVio:
     def __init__(self, sim, world: str, seed: int, width: int = 320, height: int = 240,
                  config: VioConfig | None = None, navigator=None, workers: int = 1,
                  latency_s: float = 0.05, settings: VioOutputSettings | None = None,
-                 relocalise: bool = True) -> None:
+                 relocalise: bool = True, detector=None, detect_hz: float = 5.0) -> None:
+        """``detector`` (companion.vision.detector.Detector, with a navigator): the people
+        and cars it sees, placed on VIO's pose, are obstacles in the navigator's map at
+        ``detect_hz`` (companion.mapping.objects)."""
         from sitl.camera import CameraModel, CameraPool
 
         self.sim = sim
@@ -107,6 +119,11 @@ class SitlVio:
         self.error_times_s: list[float] = []
         self.statustexts: list[str] = []
         self.camera_black = False  # the lens covered: black frames (a test of recovery)
+        self.detector = detector
+        self.detect_period_s = 1.0 / detect_hz
+        self._next_detect_s = 0.0
+        self._image: np.ndarray | None = None  # the last frame's RGB image
+        self.objects_marked = 0  # object sightings put in the map
 
     @property
     def vio(self):
@@ -136,6 +153,23 @@ class SitlVio:
             self.navigator.grid.mark_free(o.state.pos[0], o.state.pos[1], VEHICLE_RADIUS_M)
             if len(o.map_points) or len(o.free_points):
                 self.navigator.update_map(o.map_points, tuple(o.camera_ned), o.free_points)
+        if self.detector is not None and self.navigator is not None and \
+                o.state.tracking != "lost" and self._image is not None and \
+                self.sim.t_s >= self._next_detect_s:
+            self._next_detect_s = self.sim.t_s + self.detect_period_s
+            self._mark_objects(o.state)
+
+    def _mark_objects(self, state) -> None:
+        """The detector on the last frame; its people and cars, placed from the camera pose
+        VIO estimates (not the truth), into the navigator's map."""
+        from companion.mapping.objects import mark_seen_objects
+        from sitl.camera import camera_pose_ned
+
+        cam, r_ned_cam = camera_pose_ned(np.asarray(state.pos, float),
+                                         np.asarray(state.q, float))
+        self.objects_marked += mark_seen_objects(
+            self.navigator, self.detector, np.ascontiguousarray(self._image[:, :, ::-1]),
+            self.model.K, r_ned_cam, cam)
 
     def __call__(self, sim) -> None:
         inbox = sim.messages[self._seen:]
@@ -148,6 +182,7 @@ class SitlVio:
             if got is not None:
                 img = np.zeros_like(got[1]) if self.camera_black else got[1]
                 self._frame = Frame(self._seq, got[0], img)
+                self._image = img
                 self._seq += 1
         for msg in self.component.step(sim.t_s, inbox):
             if msg.get_type() == "VISION_POSITION_ESTIMATE":

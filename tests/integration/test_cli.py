@@ -145,6 +145,8 @@ def test_bench_maze_flies_seeded_mazes_through_the_planner(tmp_path):
     assert bad.returncode == 2 and "--trials applies to `veg bench maze|faults`" in bad.stderr
     bad = veg("bench", "maze", "--no-reloc", env=env)  # mocap: there is no VIO to change
     assert bad.returncode == 2 and "--no-reloc applies to `veg bench maze --nav vio`" in bad.stderr
+    bad = veg("bench", "maze", "--objects", env=env)  # mocap: the map has the true objects
+    assert bad.returncode == 2 and "--objects applies to `veg bench maze --nav vio`" in bad.stderr
 
 
 @pytest.mark.slow
