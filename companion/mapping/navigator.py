@@ -155,33 +155,31 @@ class Navigator:
         self.map_version += 1
         return marked
 
-    def _firm_logodds(self) -> float | None:
-        """While doubting: the log-odds a wall needs not to be doubted (halfway between
-        ``doubt_hits`` hits and one more); else None (every occupied cell counts)."""
-        return (self.doubt_hits + 0.5) * L_HIT if self.doubting else None
-
-    def clearance(self) -> np.ndarray:
+    def clearance(self, doubting: bool | None = None) -> np.ndarray:
         """Distance from each cell to the nearest obstacle [m] (with ``known_only``, to the
-        nearest unseen cell too; while doubting, doubted walls are not obstacles), cached
-        until the map changes."""
-        key = (self.known_only, self.doubting)
+        nearest unseen cell too; ``doubting``, by default whether the current plan does:
+        walls of at most ``doubt_hits`` hits are not obstacles), cached until the map
+        changes."""
+        doubting = self.doubting if doubting is None else doubting
+        key = (self.known_only, doubting)
         version, dist = self._clearance.get(key, (-1, None))
         if version != self.map_version:
+            # a doubted wall: below halfway between doubt_hits hits and one more
+            firm = (self.doubt_hits + 0.5) * L_HIT if doubting else None
             dist = self.grid.clearance_m(unknown_is_free=not self.known_only,
-                                         min_logodds=self._firm_logodds())
+                                         min_logodds=firm)
             self._clearance[key] = (self.map_version, dist)
         return dist
 
     def unseen(self) -> np.ndarray:
         """Cells nobody has seen; while doubting, also the cells only the doubt makes free
         (within the radius of a doubted wall): the governor slows for them and the gaze
-        turns to them, so the vehicle creeps up to the doubted wall and looks again."""
+        turns to them, so the vehicle creeps up to the doubted wall and looks again. Not
+        cached: the vehicle's own disc (OccupancyGrid.mark_free) turns cells seen between
+        map updates."""
         unseen = self.grid.logodds == 0.0
         if self.doubting:
-            self.doubting = False
-            as_is = self.clearance()
-            self.doubting = True
-            unseen |= (as_is <= self.radius_m + 1e-9) & ~self.blocked()
+            unseen |= (self.clearance(doubting=False) <= self.radius_m + 1e-9) & ~self.blocked()
         return unseen
 
     def blocked(self) -> np.ndarray:
