@@ -40,8 +40,13 @@ def test_a_person_seen_becomes_a_footprint_behind_where_it_meets_the_floor():
     cls, n, e, radius = got[0]
     assert cls == "person" and radius == FOOTPRINT_RADIUS_M["person"]
     assert math.hypot(n - 4.0, e) < 0.05
-    near = Detection("person", 0.9, _box_standing_at(2.0, 0.0, cam, r))  # feet out of view
-    assert near.box[3] > MODEL.height and footprints([near], MODEL.K, r, cam, (320, 240)) == []
+    # 2 m away, its head over its axis: the feet below the frame
+    x1, y1, x2, _ = _box_standing_at(2.0, 0.0, cam, r)
+    near = Detection("person", 0.9, (x1, y1, x2, float(MODEL.height)))
+    ((_, n, e, _),) = footprints([near], MODEL.K, r, cam, (320, 240))  # placed from its top
+    assert math.hypot(n - 2.0, e) < 0.1
+    tiny = Detection("person", 0.9, (x1, 110.0, x2, float(MODEL.height)))  # top too low
+    assert footprints([tiny], MODEL.K, r, cam, (320, 240)) == []
     short = Detection("person", 0.9, _box_standing_at(front, 0.0, cam, r, height_m=0.6))
     assert footprints([short], MODEL.K, r, cam, (320, 240)) == []  # not a person's height
 
