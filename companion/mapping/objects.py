@@ -24,12 +24,13 @@ checks, replayed on ``veg bench maze --nav vio`` seed 13, 62 of 73 sightings fel
 0.3 m from every person, most of them 1-5 m away, with the true camera pose as much as with
 VIO's: boxes cut by the frame or by a wall's edge, and a backpack taken for a person.
 
-Status: opt-in (``veg bench maze --nav vio --objects``), not yet a gain. On the 20 mazes it
-gave 13/20 against 14/20 without (the spread between runs is about +-2), seed 13's person
-strike went and seed 8 struck two people: of its 9 footprints, 2 were within 0.3 m of a
-person. People nearer than ~2.6 m cannot be placed (feet out of view), and farther ones
-land 0.3-0.8 m off along the ray (the box's bottom edge, with the true pose as well). Next:
-range from the box's top and the class height when the feet are out of view.
+Status: opt-in (``veg bench maze --nav vio --objects``), not a gain yet. On the 20 mazes
+it gave 13/20 against 14/20 without (the spread between runs is about +-2), before the
+placement from the top as after it (commit e162fd4: 0.70 collisions a trial, 3 of them
+people, 7.7 footprints a trial). Seed 8 strikes the same two people either way; of its
+footprints 2 of 9 (6 of 13 with the placement from the top) lay within 0.3 m of a person.
+Boxes whose bottom the frame does show land 0.3-0.8 m off along the ray, with the true pose
+as well: the detector's bottom edge is that far from the feet at 3-5 m.
 """
 
 from __future__ import annotations
