@@ -30,7 +30,14 @@ import numpy as np
 
 from companion.airframe import load_airframe
 from companion.bench.controllers_bench import _airframe_variant
-from companion.bench.results import RESULTS_DIR, print_provenance, print_table, write_result
+from companion.bench.results import (
+    RESULTS_DIR,
+    count_text,
+    print_provenance,
+    print_table,
+    proportion_ci95,
+    write_result,
+)
 from companion.fdi.baseline import ThresholdFdi
 from companion.fdi.detector import ModelFdi
 from companion.fdi.emergency import (
@@ -478,6 +485,8 @@ def _summarise(rows: list[dict], fa: list[dict], n: int, fa_min: float) -> dict:
         m[f"{det}_false_second_reports"] = sum(r["later_reports"] for r in rs)
         m[f"{det}_recovered"] = sum(r["recovered"] for r in rs)
         m[f"{det}_trials"] = len(rs)
+        m[f"{det}_recovered_ci95_low"], m[f"{det}_recovered_ci95_high"] = proportion_ci95(
+            m[f"{det}_recovered"], len(rs))
         m[f"{det}_false_alarms"] = sum(f[f"alarms_{det}"] for f in fa)
     for f in fa:
         m[f"fa_{f['kind']}_model"] = f["alarms_model"]
@@ -503,8 +512,9 @@ def _summarise(rows: list[dict], fa: list[dict], n: int, fa_min: float) -> dict:
                   f"{_mean(allt, 'route_dev_mean_m'):.3f} m",
                   PAPER_T13["deviation"]],
                  ["recovered (upright, <= 0.3 m, <= 1 m/s, no collision)",
-                  f"{m['model_recovered']}/{m['model_trials']}",
-                  f"{m['threshold_recovered']}/{m['threshold_trials']}", PAPER_T13["recovery"]],
+                  count_text(m["model_recovered"], m["model_trials"]),
+                  count_text(m["threshold_recovered"], m["threshold_trials"]),
+                  PAPER_T13["recovery"]],
                  [f"false alarms in {fa_min:g} min fault-free", m["model_false_alarms"],
                   m["threshold_false_alarms"], "-"],
                  ["false second faults after a real one", m["model_false_second_reports"],

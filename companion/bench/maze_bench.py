@@ -31,11 +31,18 @@ import math
 
 import numpy as np
 
-from companion.bench.results import RESULTS_DIR, print_provenance, print_table, write_result
+from companion.bench.results import (
+    RESULTS_DIR,
+    count_text,
+    print_provenance,
+    print_table,
+    proportion_ci95,
+    write_result,
+)
 
 ALT_M = 1.2
-PAPER = {"path_m": 13.2, "deviation_m": "< 0.35 avg", "success": "5/5 (100 %)",
-         "relocalizations": "1-2 per run"}
+PAPER = {"path_m": 13.2, "deviation_m": "< 0.35 avg", "relocalizations": "1-2 per run"}
+PAPER_SUCCESS = (5, 5)  # Table 12: 5 of 5 mazes
 
 
 def _items(world, origin):
@@ -187,6 +194,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
     for _, _, kind in (h for r in results for h in r.get("collision_points", [])):
         name = f"collisions_{kind.replace(' ', '_')}_total"
         m[name] = m.get(name, 0) + 1
+    m["success_ci95_low"], m["success_ci95_high"] = proportion_ci95(len(ok), n)
     m["target_success_all"] = int(len(ok) == n)
     m["target_deviation_mean_le_0_15_m"] = int(m["deviation_mean_m_mean"] <= 0.15)
     for r in results:
@@ -208,7 +216,7 @@ def run(quick: bool = False, seed: int = 0, trials: int | None = None,
          ["deviation from planned (mean of means)", f"{m['deviation_mean_m_mean']:.3f} m",
           PAPER["deviation_m"]],
          ["deviation from planned (worst max)", f"{m['deviation_max_m_worst']:.3f} m", "-"],
-         ["success", f"{len(ok)}/{n}", PAPER["success"]],
+         ["success", count_text(len(ok), n), count_text(*PAPER_SUCCESS)],
          ["mission time (mean)", f"{m['time_s_mean']:.1f} s", "-"],
          ["collisions (mean)", f"{m['collisions_mean']:.2f}", "-"],
          ["replans (mean)", f"{m['replans_mean']:.1f}", "1 Hz"],

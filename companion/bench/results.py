@@ -104,6 +104,26 @@ def write_result(
     return path
 
 
+def proportion_ci95(successes: int, trials: int) -> tuple[float, float]:
+    """95 % Wilson score interval of a success rate (scipy.stats.binomtest): what ``k``
+    of ``n`` trials says about the rate, so that two runs of a bench are not compared on
+    their counts alone (14/20 is 0.48-0.85). (nan, nan) for no trials."""
+    if trials <= 0:
+        return math.nan, math.nan
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(successes), int(trials)).proportion_ci(0.95, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def count_text(successes: int, trials: int) -> str:
+    """``"14/20 (95 % CI 48-85 %)"``: a count with its Wilson interval."""
+    lo, hi = proportion_ci95(successes, trials)
+    if not math.isfinite(lo):
+        return f"{successes}/{trials}"
+    return f"{successes}/{trials} (95 % CI {100 * lo:.0f}-{100 * hi:.0f} %)"
+
+
 def _console() -> Console:
     """A terminal's own width; 160 columns into a file or pipe (a log), where rich would
     otherwise squeeze wide tables into 80 and cut every cell."""

@@ -141,6 +141,8 @@ def test_bench_maze_flies_seeded_mazes_through_the_planner(tmp_path):
     assert m["deviation_mean_m_mean"] < 0.3
     assert len(list((tmp_path / "bench" / "maze").glob("trial_*.png"))) == 2
     assert "paper Table 12" in r.stdout and "STAGE" in r.stdout
+    assert m["success_ci95_high"] == 1.0 and m["success_ci95_low"] < 0.5  # 2/2 says little
+    assert "2/2 (95 % CI" in r.stdout
     bad = veg("bench", "planner", "--trials", "3", env=env)
     assert bad.returncode == 2 and "--trials applies to `veg bench maze|faults`" in bad.stderr
     bad = veg("bench", "maze", "--no-reloc", env=env)  # mocap: there is no VIO to change
