@@ -8,7 +8,9 @@ training; rendered on first use into build/detector_data/heldout) and the real c
 images with labels (``--coco DIR``, default the shared data). Per detector and set: AP@0.5
 per class (VOC all-point), mAP over the classes present, precision and recall at the
 operating threshold 0.25, and per frame on one core at 320 x 320: latency (median, mean),
-FPS and CPU time. Faces (``--faces DIR``, the ORL layout): companion.vision.facedb.evaluate.
+FPS and CPU time. Faces (``--faces DIR``, the ORL layout): companion.vision.facedb.evaluate
+on the still images, then the in-flight path on SITL renders of those faces on a person at
+1.5, 2.5 and 4 m (companion.vision.sitl_faces).
 A data set or model that is absent is said so and skipped; nothing is downloaded.
 Targets (issue 9): >= 15 FPS, mAP >= 0.9 on the held-out set and above Yolo-Fastest
 1.1-xl there; faces >= 96 % accuracy with <= 2 % false positives, <= 10 ms per face.
@@ -143,6 +145,7 @@ def run(quick: bool = False, seed: int = 0, coco: str | None = None,
         face_row = [f"{f['accuracy_mean']:.3f} (closed set {f['closed_set_accuracy_mean']:.3f})",
                     f"{f['false_positive_rate_mean']:.3f}", f"{f['ms_per_face']:.1f}",
                     f"{f['people']} people, {f['splits']} splits"]
+        _faces_in_flight(faces_dir, m)
     else:
         notes.append(f"faces: {faces_dir} absent, skipped (--faces DIR)")
     ours = "held_out_veg"
@@ -170,6 +173,28 @@ def run(quick: bool = False, seed: int = 0, coco: str | None = None,
     path = write_result("vision", m, seed)
     print_provenance(seed, path)
     return m
+
+
+def _faces_in_flight(faces_dir: Path, m: dict[str, float]) -> None:
+    """The in-flight face path on SITL renders (companion.vision.sitl_faces): a table per
+    distance, metrics ``faces_sitl_*``."""
+    from companion.vision.sitl_faces import DISTANCES_M, evaluate_in_flight
+
+    f = evaluate_in_flight(faces_dir)
+    m.update({f"faces_sitl_{k}": v for k, v in f.items()})
+    rows = []
+    for d in DISTANCES_M:
+        key = f"d{round(d * 100)}cm_"
+        rows.append([f"{d:.1f} m"] + [f"{100 * f[key + k]:.0f} %" for k in (
+            "person_found", "face_found", "named_correct", "named_wrong", "strangers_named")])
+    print_table(
+        f"veg bench vision: faces in flight (SITL camera {f['image_width_px']} x "
+        f"{f['image_height_px']}, ORL faces on a rendered person; {f['watched_people']} "
+        f"watched people, {f['background_people']} background, {f['stranger_people']} "
+        f"strangers; {f['frames_per_distance']} frames a distance, "
+        f"{f['ms_per_frame']:.0f} ms a frame)",
+        ["distance", "person detected", "face found", "named right", "named wrong",
+         "strangers named"], rows)
 
 
 def _plot(path: Path, rows: list[list[str]]) -> Path:

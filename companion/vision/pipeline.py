@@ -37,6 +37,22 @@ class CameraPose:
     vehicle_yaw_rad: float = 0.0
 
 
+#: the face is looked for in the person's box grown by these fractions of its height (up)
+#: and width (each side): a detector's box often ends at the brow or cuts the head's side
+#: (Veg's detector on SITL people: the box top 0.4 m below the top of the head at 1.5 m)
+FACE_SEARCH_UP, FACE_SEARCH_SIDE = 0.25, 0.15
+
+
+def face_search_box(box, width: int, height: int) -> tuple[int, int, int, int]:
+    """Pixel rectangle (x1, y1, x2, y2) in which to look for the face of a person detected
+    at ``box`` (x1, y1, x2, y2): the box grown up and to the sides (FACE_SEARCH_UP,
+    FACE_SEARCH_SIDE), cut to the frame."""
+    x1, y1, x2, y2 = box
+    grow_x, grow_y = FACE_SEARCH_SIDE * (x2 - x1), FACE_SEARCH_UP * (y2 - y1)
+    return (max(round(x1 - grow_x), 0), max(round(y1 - grow_y), 0),
+            min(round(x2 + grow_x), width), min(round(y2), height))
+
+
 @dataclass
 class VisionPipeline:
     """See the module docstring."""
@@ -83,13 +99,14 @@ class VisionPipeline:
                 d.box[0] / w, d.box[1] / h, (d.box[2] - d.box[0]) / w,
                 (d.box[3] - d.box[1]) / h, *map(float, est)))
             if d.cls == "person" and self.faces is not None and crop.size:
-                out += self._faces(crop, d, td.track_id, frame_number, time_us, veh, est,
-                                   rows, crops)
+                fx1, fy1, fx2, fy2 = face_search_box(d.box, w, h)
+                out += self._faces(frame[fy1:fy2, fx1:fx2], (fx1, fy1), td.track_id,
+                                   frame_number, time_us, veh, est, rows, crops)
         if self.log is not None and rows:
             self.log.write_frame(rows, crops)
         return out
 
-    def _faces(self, crop, d, track_id, frame_number, time_us, veh, est, rows, crops):
+    def _faces(self, crop, origin, track_id, frame_number, time_us, veh, est, rows, crops):
         out = []
         found = self._aligner.faces(crop)
         if not found:
@@ -98,7 +115,7 @@ class VisionPipeline:
         (name, score, d2), = self.faces.identify(face[None])
         # a 0..1 score for the GCS: 1 at the person's mean, exp(-1/2) ~ 0.61 at the threshold
         conf = float(np.exp(-0.5 * score / max(self.faces.threshold, 1e-9)))
-        ox, oy = d.box[0], d.box[1]
+        ox, oy = origin
         rows.append(LogRow(time_us, frame_number, "face", name or "unknown", conf,
                            (ox + bx, oy + by, ox + bx + bw, oy + by + bh), track_id, veh,
                            tuple(map(float, est))))

@@ -69,6 +69,37 @@ def _box(client: int, center_ned, half, rgba=(1, 1, 1, 1), texture: int | None =
     return body
 
 
+FACE_HALF_M = (0.085, 0.105)  # a face plate 0.17 m wide, 0.21 m high (the ORL images' aspect)
+HEAD_RADIUS_M = 0.13
+HEAD_HEIGHT_M = 1.55
+
+
+def _face(client: int, obj, image_path: str) -> int:
+    """A face image on a plate in front of the head, facing the person's heading ``yaw_rad``
+    (an untextured head has no face for the cascade to find). A quad mesh with its own
+    texture coordinates, so that the image is upright and not mirrored from the front."""
+    n, e, _ = obj.center
+    fwd = np.array([math.cos(obj.yaw_rad), math.sin(obj.yaw_rad), 0.0])  # NED
+    right = np.array([-math.sin(obj.yaw_rad), math.cos(obj.yaw_rad), 0.0])  # the person's right
+    centre = np.array([n, e, -HEAD_HEIGHT_M]) + fwd * (HEAD_RADIUS_M + 0.005)
+    w, h = FACE_HALF_M
+    up = np.array([0.0, 0.0, -1.0])
+    # seen from the front, the image's left edge is on the person's right; the triangles
+    # run counter-clockwise as the camera sees them (OpenGL's front face)
+    corners = [centre + right * w + up * h, centre - right * w + up * h,
+               centre - right * w - up * h, centre + right * w - up * h]
+    verts = [frames.ned_to_enu(c).tolist() for c in corners]
+    uvs = [[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]]  # OpenGL: v = 0 is the bottom row
+    vis = pb.createVisualShape(pb.GEOM_MESH, vertices=verts, indices=[0, 2, 1, 0, 3, 2],
+                               uvs=uvs, normals=[frames.ned_to_enu(fwd).tolist()] * 4,
+                               physicsClientId=client)
+    body = pb.createMultiBody(0, -1, vis, [0, 0, 0], physicsClientId=client)
+    tex = pb.loadTexture(image_path, physicsClientId=client)
+    pb.changeVisualShape(body, -1, textureUniqueId=tex, rgbaColor=(1, 1, 1, 1),
+                         physicsClientId=client)
+    return body
+
+
 def _person(client: int, obj, rgba) -> list[int]:
     n, e, _ = obj.center
     pos = frames.ned_to_enu(np.array([n, e, -0.7])).tolist()
@@ -77,9 +108,9 @@ def _person(client: int, obj, rgba) -> list[int]:
     col = pb.createCollisionShape(pb.GEOM_CYLINDER, radius=PERSON_RADIUS_M, height=1.4,
                                   physicsClientId=client)
     ids = [pb.createMultiBody(0, col, body, pos, physicsClientId=client)]
-    head = pb.createVisualShape(pb.GEOM_SPHERE, radius=0.13, rgbaColor=SKIN,
+    head = pb.createVisualShape(pb.GEOM_SPHERE, radius=HEAD_RADIUS_M, rgbaColor=SKIN,
                                 physicsClientId=client)
-    hpos = frames.ned_to_enu(np.array([n, e, -1.55])).tolist()
+    hpos = frames.ned_to_enu(np.array([n, e, -HEAD_HEIGHT_M])).tolist()
     ids.append(pb.createMultiBody(0, -1, head, hpos, physicsClientId=client))
     return ids
 
@@ -97,11 +128,12 @@ def _car(client: int, obj, rgba) -> list[int]:
     return ids
 
 
-def build_world(world, client: int, object_bodies: dict[int, int] | None = None
-                ) -> tuple[int, ...]:
+def build_world(world, client: int, object_bodies: dict[int, int] | None = None,
+                faces: dict[int, str] | None = None) -> tuple[int, ...]:
     """Create floor, walls, pads and objects; return the ids that count as ground.
     ``object_bodies``, when given, is filled with body id -> index in ``world.objects``
-    (what the vision data renderer labels boxes from)."""
+    (what the vision data renderer labels boxes from). ``faces``: index of a person in
+    ``world.objects`` -> the image file of the face to put on it (the worlds have none)."""
     floor_tex = _texture_id(client, world.seed * 31 + 7, "floor")
     n, e = world.size_m
     margin = 10.0
@@ -137,6 +169,8 @@ def build_world(world, client: int, object_bodies: dict[int, int] | None = None
         ids: list[int] = []
         if obj.cls == "person":
             ids = _person(client, obj, rgba)
+            if faces and k in faces:
+                ids.append(_face(client, obj, faces[k]))
         elif obj.cls == "car":
             ids = _car(client, obj, rgba)
         elif obj.cls == "backpack":
