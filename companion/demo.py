@@ -211,6 +211,14 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
             step("mission flown" + (f" (stopped: {outcome.reason})" if outcome.stopped_at_s
                                     else ""), outcome.state == "done")
         step("touched down and disarmed", outcome.landed)
+        # a flight that struck something, or an FDI that reported rotors nobody broke, is not
+        # a result to call OK even when every other step held
+        hits = collision_points(sim.vehicle, world)
+        step("no collision" + (f" (hit {collision_text(hits)})" if hits else ""), not hits)
+        if faults:
+            extra = len(fdi.reports) - sum(f.kind == "motor" for f in faults)
+            step("no fault report beyond the injected" + (f" ({extra} more)" if extra > 0
+                                                          else ""), extra <= 0)
     except RuntimeError:
         ok = False
     except KeyboardInterrupt:  # Ctrl-C (or SIGTERM): land, then write what ran

@@ -232,6 +232,7 @@ def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
     assert proc.returncode == 0, out + err
     assert data[0] == 0xFD
     assert "touched down and disarmed" in out and "Stubbed at this stage" in out
+    assert "ok  t=" in out and "no collision" in out  # a step of its own: a hit fails the run
     (summary,) = (tmp_path / "results" / "demo").glob("*/summary.json")
     doc = json.loads(summary.read_text())
     assert doc["ok"] and doc["distance_m"] > 2.0 and doc["planned_deviation_max_m"] < 0.3
@@ -260,6 +261,7 @@ def test_demo_on_vio_has_no_ground_truth_in_the_loop_and_reports_its_error(tmp_p
     (summary,) = (tmp_path / "results" / "demo").glob("*/summary.json")
     doc = json.loads(summary.read_text())
     assert doc["navigation"] == "vio" and doc["ok"] == (r.returncode == 0)
+    assert not (doc["ok"] and doc["collisions"])  # a flight that struck something is no OK
     assert doc["vio"]["estimates_sent"] > 100 and doc["distance_m"] > 2.0  # it flew on VIO
     assert len(doc["collision_points"]) == doc["collisions"]  # where, and what was hit
     assert all(kind in ("wall", "person", "car", "backpack", "cell phone")
@@ -303,6 +305,7 @@ def test_demo_with_a_rotor_fault_runs_the_emergency_path(tmp_path):
             timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "fault detected and identified" in r.stdout
+    assert "no fault report beyond the injected" in r.stdout and "no collision" in r.stdout
     (summary,) = (tmp_path / "results" / "demo").glob("*/summary.json")
     doc = json.loads(summary.read_text())
     (fault,) = doc["faults"]  # exactly the injected one: no second, false, report
