@@ -39,7 +39,7 @@ class CameraPose:
 
 #: the face is looked for in the person's box grown by these fractions of its height (up)
 #: and width (each side): a detector's box often ends at the brow or cuts the head's side
-#: (Veg's detector on SITL people: the box top 0.4 m below the top of the head at 1.5 m)
+#: (Veg's detector on a SITL person 1.5 m away, level with the face: the top at the eyes)
 FACE_SEARCH_UP, FACE_SEARCH_SIDE = 0.25, 0.15
 
 
