@@ -175,6 +175,9 @@ class Lockstep:
         self.imu_ok = True
         self.baro_ok = True
         self.vision_enabled = True
+        # added to the mocap position the FC is sent [m, NED]: a test's stand-in for a VIO
+        # estimate that drifts
+        self.vision_offset_m = np.zeros(3)
         self.heartbeat_enabled = self.cfg.heartbeat
         self.voltage_v = 12.6
         self.current_a = 0.0
@@ -271,7 +274,8 @@ class Lockstep:
             cov = [float("nan")] * 21
             cov[0] = cov[6] = cov[11] = 1e-4
             msg = mav.MAVLink_vision_position_estimate_message(
-                self.t_us, *map(float, s.pos_m), float(roll), float(pitch), float(yaw), cov, 0
+                self.t_us, *map(float, s.pos_m + self.vision_offset_m), float(roll), float(pitch),
+                float(yaw), cov, 0
             )
             deliver_us = self.t_us + int(self.cfg.mocap_latency_s * 1e6)
             self._mocap_queue.append((deliver_us, self.vio_codec.pack(msg)))

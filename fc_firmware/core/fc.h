@@ -83,6 +83,7 @@ typedef struct {
   /* translational estimate (NED) */
   float pos[3], vel[3], acc_bias[3];
   float acc_ned[3]; /* last specific-force-derived acceleration */
+  float lift_lp_m_s2; /* -accel z (FRD), low-passed: what carries the body up, per kg */
   float pos_hist[FC_POS_HIST][3];
   uint8_t hist_head, hist_count, hist_div;
   fc_time_t hist_t_us;

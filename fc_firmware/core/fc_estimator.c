@@ -109,9 +109,14 @@ static void attitude_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
   e->att_ok = e->att_settle > ATT_SETTLE_STEPS;
 }
 
+/* time constant of lift_lp_m_s2: long enough to smooth the touchdown's bounces */
+#define LIFT_LP_S 0.1f
+
 static void translation_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
   fc_estimator_t *e = &st->est;
   float f_ned[3];
+  /* first-order low-pass, alpha = dt / (tau + dt) */
+  e->lift_lp_m_s2 += dt / (LIFT_LP_S + dt) * (-in->accel_m_s2[2] - e->lift_lp_m_s2);
   fc_quat_rotate(&e->q, in->accel_m_s2, f_ned);
   /* a = R f + g (NED: gravity is +z) */
   f_ned[2] += FC_G;

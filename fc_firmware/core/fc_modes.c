@@ -140,10 +140,18 @@ static void failsafes(fc_state_t *st, const fc_inputs_t *in) {
   }
 }
 
+/* Touchdown: descending, the thrust asked for well below hover, and either the estimate
+ * says the vehicle no longer sinks or something other than the rotors carries it. In the
+ * air the accelerometer reads the rotors' thrust per kg (at most 0.75 g here), on the ground
+ * the floor's push too (about 1 g): PX4's land detector's ground-contact test, independent
+ * of the position estimate. A VIO estimate that drifted up after touchdown (veg demo --nav
+ * vio --fault motor=3,at=26: 0.6 m while the vehicle slid on the floor) kept the velocity
+ * test from ever holding. */
 static void landed_detector(fc_state_t *st) {
   float hover = FC_PARAM(st, MASS_KG) * FC_G;
   uint8_t descending = st->mode == FC_MODE_LAND || st->mode == FC_MODE_MOTOR_LOSS;
-  uint8_t evidence = descending && fc_absf(st->est.vel[2]) < 0.25f &&
+  uint8_t carried = st->est.lift_lp_m_s2 > 0.9f * FC_G;
+  uint8_t evidence = descending && (fc_absf(st->est.vel[2]) < 0.25f || carried) &&
                      st->thrust_sp_n < 0.75f * hover &&
                      FC_ELAPSED(st->now_us, st->mode_t_us) > 1000000u;
   st->landed_steps = evidence ? (uint16_t)(st->landed_steps + 1) : 0;

@@ -51,6 +51,22 @@ def test_position_step_converges(sim):
     assert abs(_truth(sim).pos_m[2] + 1.0) < 0.1
 
 
+def test_touchdown_is_detected_when_the_vision_estimate_drifts_up_after_it(sim):
+    """Ground contact from the accelerometer (the floor carries the vehicle while the thrust
+    asked for is below hover), not only from the estimate's vertical speed: here vision
+    reports the vehicle climbing at 0.3 m/s once it is on the floor, as a drifting VIO did."""
+    flying(sim, 1.0)
+    assert sim.command(sim.mav.MAV_CMD_NAV_LAND) == 0
+    assert sim.run_until(lambda: _truth(sim).pos_m[2] > -0.02, 10.0)  # on the floor
+    t_touch = sim.t_s
+    while sim.fw.debug().armed and sim.t_s - t_touch < 3.0:
+        sim.vision_offset_m[2] -= 0.3 * 0.01  # up, 0.3 m/s
+        sim.run(0.01)
+    assert not sim.fw.debug().armed, "still armed 3 s after touchdown"
+    assert sim.t_s - t_touch < 2.0
+    assert _truth(sim).pos_m[2] == pytest.approx(0.0, abs=0.02)  # it stayed down
+
+
 def test_target_stream_loss_falls_back_to_hold(sim):
     flying(sim, 1.0)
     sim.stream_target(0.5, 0, -1.0, 0.2)
