@@ -140,19 +140,23 @@ static void failsafes(fc_state_t *st, const fc_inputs_t *in) {
   }
 }
 
-/* Touchdown: descending, the thrust asked for well below hover, and either the estimate
- * says the vehicle no longer sinks or something other than the rotors carries it. In the
- * air the accelerometer reads the rotors' thrust per kg (at most 0.75 g here), on the ground
- * the floor's push too (about 1 g): PX4's land detector's ground-contact test, independent
- * of the position estimate. A VIO estimate that drifted up after touchdown (veg demo --nav
- * vio --fault motor=3,at=26: 0.6 m while the vehicle slid on the floor) kept the velocity
- * test from ever holding. */
+/* Touchdown: descending, and either the thrust asked for below 0.75 of hover while the
+ * estimate says the vehicle no longer sinks, or the thrust asked for below half of hover
+ * while something other than the rotors carries the vehicle. In the air the accelerometer
+ * reads the rotors' thrust per kg, on the ground the floor's push too (about 1 g): PX4's
+ * land detector's ground-contact test, independent of the position estimate. Half of hover
+ * keeps it from firing in the air on a wrong thrust model: reading 0.9 g there would need
+ * the rotors to give 1.8 times the thrust asked for (a mass parameter 40 % high gives 1.4,
+ * and at 0.75 of hover this test disarmed such a vehicle in the air: tests/firmware/
+ * test_fw_flight.py). A VIO estimate that drifted up after touchdown (veg demo --nav vio --fault
+ * motor=3,at=26: 0.6 m while the vehicle slid on the floor) kept the velocity test from
+ * ever holding. */
 static void landed_detector(fc_state_t *st) {
   float hover = FC_PARAM(st, MASS_KG) * FC_G;
   uint8_t descending = st->mode == FC_MODE_LAND || st->mode == FC_MODE_MOTOR_LOSS;
-  uint8_t carried = st->est.lift_lp_m_s2 > 0.9f * FC_G;
-  uint8_t evidence = descending && (fc_absf(st->est.vel[2]) < 0.25f || carried) &&
-                     st->thrust_sp_n < 0.75f * hover &&
+  uint8_t settled = st->thrust_sp_n < 0.75f * hover && fc_absf(st->est.vel[2]) < 0.25f;
+  uint8_t carried = st->thrust_sp_n < 0.5f * hover && st->est.lift_lp_m_s2 > 0.9f * FC_G;
+  uint8_t evidence = descending && (settled || carried) &&
                      FC_ELAPSED(st->now_us, st->mode_t_us) > 1000000u;
   st->landed_steps = evidence ? (uint16_t)(st->landed_steps + 1) : 0;
   if (st->landed_steps > LANDED_STEPS) {

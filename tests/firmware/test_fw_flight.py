@@ -67,6 +67,32 @@ def test_touchdown_is_detected_when_the_vision_estimate_drifts_up_after_it(sim):
     assert _truth(sim).pos_m[2] == pytest.approx(0.0, abs=0.02)  # it stayed down
 
 
+@pytest.mark.parametrize("how", ["land", "motor_loss"])
+def test_no_touchdown_is_detected_in_the_air_with_a_mass_parameter_40_percent_high(how):
+    """The accelerometer's ground-contact test must not fire in a descent whose thrust model
+    is off: the FC told the vehicle is 40 % heavier than it is, so a steady descent asks for
+    0.71 of the hover it believes in while the accelerometer reads ~1 g in the air (a
+    ground-contact test at 0.75 of hover, like the velocity test's, disarmed it there)."""
+    probe = Lockstep(LockstepConfig(seed=3))
+    mass = probe.fw.param("MASS_KG")
+    sim = Lockstep(LockstepConfig(seed=3, params={"MASS_KG": 1.4 * mass}))
+    assert sim.wait_healthy(5.0)
+    flying(sim, 1.5)
+    if how == "land":
+        assert sim.command(sim.mav.MAV_CMD_NAV_LAND) == 0
+    else:
+        sim.vehicle.rotors.faults.thrust_scale[0] = 0.0
+        assert sim.command(sim.mav.VEG_CMD_DO_MOTOR_LOSS, 0, 0) == 0
+    lowest_armed_alt = np.inf
+    while sim.fw.debug().armed and sim.t_s < 40.0:
+        sim.run(0.02)
+        if sim.fw.debug().armed:
+            continue
+        lowest_armed_alt = -_truth(sim).pos_m[2]  # where it disarmed
+    assert not sim.fw.debug().armed
+    assert lowest_armed_alt < 0.05, f"disarmed {lowest_armed_alt:.2f} m above the floor"
+
+
 def test_target_stream_loss_falls_back_to_hold(sim):
     flying(sim, 1.0)
     sim.stream_target(0.5, 0, -1.0, 0.2)
