@@ -119,15 +119,18 @@ def evaluate_in_flight(faces_dir: Path, watched: int = 10, background: int = 10,
                            "stranger_people": strangers, "image_width_px": width,
                            "image_height_px": height}
     times = []
+    n_watched = sum(1 for t, _ in tests if t is not None)
+    n_strangers = len(tests) - n_watched
     try:
+        # each test image loaded once for all distances; a file name per image, since
+        # pybullet keeps one texture per file name loaded
+        textures = [pb.loadTexture(str(_texture(read_gray(path),
+                                                f"{path.parent.name}_{path.stem}")),
+                                   physicsClientId=client) for _, path in tests]
         q = quat_from_euler(0.0, 0.0, 0.0)  # level, facing north, toward the person
         for d in DISTANCES_M:
             counts = dict.fromkeys(("person", "face", "correct", "wrong", "strangers_named"), 0)
-            for k, (truth, path) in enumerate(tests):
-                # a file name per image: pybullet keeps a texture per file name loaded
-                tex = pb.loadTexture(str(_texture(read_gray(path),
-                                                  f"{path.parent.name}_{path.stem}")),
-                                     physicsClientId=client)
+            for k, ((truth, _), tex) in enumerate(zip(tests, textures, strict=True)):
                 pb.changeVisualShape(face_body, -1, textureUniqueId=tex, physicsClientId=client)
                 veh = np.array([5.0 - d - 0.1, 5.0, -ALTITUDE_M])  # the lens 0.1 m ahead
                 frame = np.ascontiguousarray(render(client, cam, veh, q)[:, :, ::-1])  # BGR
@@ -151,8 +154,6 @@ def evaluate_in_flight(faces_dir: Path, watched: int = 10, background: int = 10,
                     counts["correct"] += 1
                 elif name is not None:
                     counts["wrong"] += 1
-            n_watched = sum(1 for t, _ in tests if t is not None)
-            n_strangers = len(tests) - n_watched
             key = f"d{round(d * 100)}cm_"
             m[key + "person_found"] = counts["person"] / len(tests)
             m[key + "face_found"] = counts["face"] / len(tests)
