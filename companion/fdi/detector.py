@@ -28,6 +28,14 @@ change point), and the confidence is the posterior of that rotor against the oth
 over the same samples (equal priors). The test runs only while armed, above
 ``min_altitude_m`` and with the motors above idle: on the ground the contact forces are not
 in the model (hard landings would alarm).
+
+Ground contact is also read from the residual itself, since the altitude can be wrong (a
+VIO-fed altitude climbed 0.6 m while the vehicle slid on the floor): an interval whose
+vertical residual shows *more* lift than the rotors give, by more than ``contact_sigma``,
+has something pushing the vehicle up (the floor, a hand). A rotor fault only ever takes
+lift away (``RotorModel.signature``: the z row is positive), so this never hides one. Such
+an interval resets the tests and stops them for ``contact_hold_s``; a touchdown comes in
+hops and slides (PX4's land detector uses the same cue: thrust low, specific force high).
 """
 
 from __future__ import annotations
@@ -80,6 +88,11 @@ class ModelFdiConfig:
     # 3-rotor spin at 24 rad/s its residual drifted to -3.6 sigma and, unchecked, summed to a
     # false second fault), so it is left out; roll, pitch and thrust still separate rotors
     spin_gate_rad_s: float = 3.0
+    # ground contact (module docstring): the floor's push once read 2 g against 0.63 g from
+    # the rotors (-8.5 sigma) and summed a false second fault in one interval; in flight the
+    # vertical residual stays within +-4 sigma (the maze and fault demos, VIO and mocap)
+    contact_sigma: float = 5.0
+    contact_hold_s: float = 0.5
 
 
 class ModelFdi:
@@ -101,6 +114,8 @@ class ModelFdi:
         self.bias = self._bias_filter()
         self.status = FdiStatus(detector=FdiDetectorKind.MODEL, threshold=self.cfg.cusum_h)
         self.samples_tested = 0
+        self.contacts = 0  # intervals read as ground contact
+        self._contact_until_us = -1
 
     def _bias_filter(self) -> KalmanFilter:
         kf = KalmanFilter(dim_x=4, dim_z=4)
@@ -136,12 +151,8 @@ class ModelFdi:
             st.state = FdiState.NOMINAL if esc else FdiState.DEGRADED
         st.degraded_reason = "" if esc else "no ESC telemetry: rotor speeds from the lag model"
         if not self._active(iv):
-            self._reset_tests()
-            if self._refine:  # landed or cut before the refinement ended: keep what it had
-                self._refine[1] = 0
-                self._refine_step(None, None, None)
+            self._stop_tests()
             return []
-        self.samples_tested += 1
         healthy = 1.0 - self.loss
         if self._refine:
             healthy[self._refine[0]] = 1.0
@@ -161,6 +172,13 @@ class ModelFdi:
             wgt[2] = 0.0
         g = m.signature(t_mean, dt)
         st.residuals = [float(v) for v in r / np.sqrt(sigma2)]
+        if st.residuals[3] < -self.cfg.contact_sigma:  # pushed up: contact (module docstring)
+            self.contacts += 1
+            self._contact_until_us = iv.t1_us + int(self.cfg.contact_hold_s * 1e6)
+        if iv.t1_us <= self._contact_until_us:
+            self._stop_tests()
+            return []
+        self.samples_tested += 1
         if self._refine:
             self._refine_step(g, wgt, r)
             return []
@@ -183,6 +201,12 @@ class ModelFdi:
     def _active(self, iv: Interval) -> bool:
         alt_ok = iv.altitude_m == iv.altitude_m and iv.altitude_m > self.cfg.min_altitude_m
         return iv.armed and alt_ok and float(np.mean(iv.start.u)) > self.cfg.min_command
+
+    def _stop_tests(self) -> None:
+        self._reset_tests()
+        if self._refine:  # landed or cut before the refinement ended: keep what it had
+            self._refine[1] = 0
+            self._refine_step(None, None, None)
 
     def _reset_tests(self) -> None:
         self.s_dyn[:] = 0.0

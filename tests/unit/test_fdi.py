@@ -86,6 +86,30 @@ def test_no_test_on_the_ground():
     assert det.samples_tested == 0
 
 
+def test_ground_contact_read_from_the_residual_stops_the_test_whatever_the_altitude():
+    """A VIO-fed altitude can say 0.3 m while the vehicle hops on the floor: the floor's push
+    (more lift than the rotors give) and its torque must not sum into a fault report."""
+    rng = np.random.default_rng(2)
+    det = ModelFdi(MODEL)
+    for k in range(100):
+        assert det.update(_hover_interval(k, rng)) == []
+    for k in range(100, 110):  # touching: 2 g read, a rotor-2-like torque from the floor
+        iv = _hover_interval(k, rng, lost=2, loss=1.0)
+        pushed = Interval(iv.t0_us, iv.t1_us, iv.start, iv.end, iv.gyro0_rad_s,
+                          iv.gyro1_rad_s, -2.0 * 9.81, 3, 0.35, True)
+        assert det.update(pushed) == []
+    assert det.contacts == 10
+    assert det.status.state == FdiState.NOMINAL
+    assert np.all(det.s_dyn == 0.0)
+    # in the air again: held off for contact_hold_s, then a real loss is found
+    reports = []
+    for k in range(110, 160):
+        reports += det.update(_hover_interval(k, rng, lost=1, loss=0.6))
+    assert [r.motor for r in reports] == [1]
+    hold_end_us = 110 * 20_000 + int(det.cfg.contact_hold_s * 1e6)
+    assert hold_end_us <= reports[0].t_us <= hold_end_us + 3 * 20_000
+
+
 def _msg(kind: str, **fields):
     return SimpleNamespace(get_type=lambda: kind, get_srcComponent=lambda: 1, **fields)
 
