@@ -5,11 +5,13 @@ the open field or the hall) is uploaded through the MAVLink mission protocol to 
 companion's mission server and flown by the companion's mission executor on the real
 firmware in that pybullet world, through the FC's offboard interface, and landed on its
 last zone. Every horizontal move goes through the planner (A* on the occupancy grid, string
-pulling, timed trajectory, 1 Hz replanning), and the grid is built while flying from the
-walls in the forward camera's field of view. Position and the map points come from ground
-truth ("mocap" and SITL landmarks) by default, and the output says so; with ``nav="vio"``
-(``--nav vio``) the companion's VIO component on the rendered camera is the FC's only
-position source and the map's only points (companion.vio.sitl_loop). The forward camera is
+pulling, timed trajectory, 1 Hz replanning), and the grid is built while flying. By default
+(``nav="vio"``) no ground truth is in the loop: the companion's VIO component on the
+rendered camera and the FC's IMU is the FC's only position source and its landmarks are
+the map's only points (companion.vio.sitl_loop); the ground truth only scores the run
+(ATE, collisions, objects found). ``nav="mocap"`` (``--nav mocap``) is the stage before
+VIO: ground-truth position and the walls' true landmarks in the camera's field of view, and
+the output says so. The forward camera is
 rendered at 5 Hz in flight and its frames go through the vision pipeline
 (companion/demo_vision.py: Veg's detector, tracker, ground positions, surveillance.sqlite),
 scored against the world's true objects. The FDI component (rotor-fault detection and
@@ -53,7 +55,7 @@ MISSION_FILE = mission_file("maze")
 
 def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.inf,
         out_root: Path = Path("results/demo"), fault: str = "", world_name: str = "maze",
-        gui: bool = False, nav: str = "mocap") -> int:
+        gui: bool = False, nav: str = "vio") -> int:
     """Fly the demo mission and print its summary; return an exit code.
 
     ``fault``: sitl.faults spec(s) to inject (rotor index 0-3, sim time in s); a bad spec
@@ -91,9 +93,9 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
                  f"(navigation: {nav})")
     if nav == "mocap":
         console.print("Stubbed at this stage: VIO (ground-truth position and wall landmarks "
-                      "are fed instead; --nav vio flies on VIO). Real: mission protocol, "
-                      "executor, mapping + planner, FDI + emergency landing, vision (rendered "
-                      "camera, Veg's detector, tracker, surveillance log), firmware.")
+                      "are fed instead; the default, --nav vio, flies on VIO). Real: mission "
+                      "protocol, executor, mapping + planner, FDI + emergency landing, vision "
+                      "(rendered camera, Veg's detector, tracker, surveillance log), firmware.")
     else:
         console.print("No ground truth in the loop: VIO (rendered camera + the FC's IMU) is "
                       "the FC's position and the map's points. Real: mission protocol, "
@@ -346,7 +348,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
          f"{summary['vision']['objects_found']}/{summary['vision']['objects_in_world']} "
          f"(position error {summary['vision']['position_error_mean_m']} m)"],
         ["ATE (VIO vs ground truth, unaligned RMSE)",
-         "mocap in the loop (--nav vio flies on VIO)" if vio is None else
+         "mocap in the loop (the default, --nav vio, flies on VIO)" if vio is None else
          f"{summary['ate_m']} m (max {summary['vio']['error_max_m']} m, "
          f"{summary['vio']['resets']} resets, "
          f"{summary['vio']['relocalisations']} relocalisations)"],

@@ -547,9 +547,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="world seed (default 0)")
     p.add_argument("--speed", default="max", help="real-time factor or 'max' (default max)")
     p.add_argument("--gui", action="store_true", help="open pybullet's 3-D view (a display)")
-    p.add_argument("--nav", choices=("mocap", "vio"), default="mocap",
-                   help="the FC's position and the map: mocap + true landmarks (default), or "
-                        "vio: VIO on the rendered camera, no ground truth in the loop")
+    p.add_argument("--nav", choices=("mocap", "vio"), default="vio",
+                   help="the FC's position and the map: vio (default): VIO on the rendered "
+                        "camera and the FC's IMU, no ground truth in the loop; or mocap: "
+                        "ground-truth position and true landmarks (the stage before VIO)")
     p.add_argument("--gcs", default="udpout:127.0.0.1:14550",
                    help="ground-station endpoint (default udpout:127.0.0.1:14550)")
     p.add_argument("--fault", default="",

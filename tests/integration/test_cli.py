@@ -218,19 +218,13 @@ def test_bench_faults_quick_compares_both_detectors(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.sitl
-def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as gcs:
-        gcs.bind(("127.0.0.1", 0))
-        gcs.settimeout(30)
-        port = gcs.getsockname()[1]
-        proc = subprocess.Popen(
-            [*VEG, "demo", "--gcs", f"udpout:127.0.0.1:{port}"],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
-        )
-        data, _ = gcs.recvfrom(4096)  # a ground station on the GCS port hears the vehicle
-        out, err = proc.communicate(timeout=300)
-    assert proc.returncode == 0, out + err
-    assert data[0] == 0xFD
+def test_demo_on_mocap_flies_every_step(tmp_path):
+    """`veg demo --nav mocap`, the stage before VIO (ground-truth position and landmarks):
+    every step holds, on a path within 0.3 m of the plan."""
+    r = veg("demo", "--nav", "mocap", "--gcs", "udpout:127.0.0.1:9", cwd=tmp_path,
+            timeout=300)
+    out = r.stdout
+    assert r.returncode == 0, r.stdout + r.stderr
     assert "touched down and disarmed" in out and "Stubbed at this stage" in out
     assert "ok  t=" in out and "no collision" in out  # a step of its own: a hit fails the run
     (summary,) = (tmp_path / "results" / "demo").glob("*/summary.json")
@@ -249,12 +243,23 @@ def test_demo_flies_and_a_ground_station_hears_it(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.sitl
-@pytest.mark.timeout(600)  # ~70 s of wall time here; VIO runs at every camera frame
-def test_demo_on_vio_has_no_ground_truth_in_the_loop_and_reports_its_error(tmp_path):
-    """`veg demo --nav vio`: whether the mission succeeds on VIO is a benchmark's question
-    (README: it does not reliably yet); here the run must complete, say its stage, and
-    report VIO's error against the truth in the summary and the report."""
-    r = veg("demo", "--nav", "vio", "--gcs", "udpout:127.0.0.1:9", cwd=tmp_path, timeout=580)
+@pytest.mark.timeout(600)  # ~45 s of wall time here; VIO runs at every camera frame
+def test_demo_flies_on_vio_by_default_and_a_ground_station_hears_it(tmp_path):
+    """`veg demo` (VIO, no ground truth in the loop): whether a mission succeeds on VIO is a
+    benchmark's question (README: seed 0 flies every step, most other seeds do not yet);
+    here the run must complete, say its stage, be heard on the GCS port, and report VIO's
+    error against the truth in the summary and in a report that loads in a browser."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as gcs:
+        gcs.bind(("127.0.0.1", 0))
+        gcs.settimeout(30)
+        port = gcs.getsockname()[1]
+        proc = subprocess.Popen([*VEG, "demo", "--gcs", f"udpout:127.0.0.1:{port}"],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                cwd=tmp_path)
+        data, _ = gcs.recvfrom(4096)  # a ground station on the GCS port hears the vehicle
+        out, err = proc.communicate(timeout=580)
+    r = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+    assert data[0] == 0xFD
     assert r.returncode in (0, 1), r.stdout + r.stderr  # 1: the mission failed, said so
     assert "Traceback" not in r.stderr, r.stderr
     assert "No ground truth in the loop" in r.stdout and "Stubbed" not in r.stdout
@@ -270,6 +275,7 @@ def test_demo_on_vio_has_no_ground_truth_in_the_loop_and_reports_its_error(tmp_p
     assert isinstance(doc["ate_m"], float) and doc["ate_m"] > 0.0
     html = (tmp_path / doc["report"]).read_text()
     assert "VIO error against the ground truth" in html
+    _report_loads_in_a_browser(tmp_path / doc["report"], tmp_path)
 
 
 def _report_loads_in_a_browser(report, tmp_path):
@@ -301,8 +307,8 @@ def _report_loads_in_a_browser(report, tmp_path):
 @pytest.mark.slow
 @pytest.mark.sitl
 def test_demo_with_a_rotor_fault_runs_the_emergency_path(tmp_path):
-    r = veg("demo", "--fault", "motor=3,at=26", "--gcs", "udpout:127.0.0.1:9", cwd=tmp_path,
-            timeout=300)
+    r = veg("demo", "--nav", "mocap", "--fault", "motor=3,at=26", "--gcs",
+            "udpout:127.0.0.1:9", cwd=tmp_path, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "fault detected and identified" in r.stdout
     assert "no fault report beyond the injected" in r.stdout and "no collision" in r.stdout
@@ -321,6 +327,7 @@ def test_demo_with_a_rotor_fault_runs_the_emergency_path(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.sitl
+@pytest.mark.timeout(600)  # on VIO
 def test_demo_ctrl_c_lands_and_still_writes_the_report(tmp_path):
     import os
     import signal
@@ -344,16 +351,18 @@ def test_demo_ctrl_c_lands_and_still_writes_the_report(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.sitl
+@pytest.mark.timeout(900)  # two VIO demos, ~45 s each here
 def test_demo_is_deterministic_for_a_seed(tmp_path):
     docs = []
     for k in range(2):
         run = tmp_path / str(k)
         run.mkdir()
-        r = veg("demo", "--seed", "0", "--gcs", "udpout:127.0.0.1:9", cwd=run, timeout=300)
-        assert r.returncode == 0, r.stdout + r.stderr
+        r = veg("demo", "--seed", "0", "--gcs", "udpout:127.0.0.1:9", cwd=run, timeout=580)
+        assert r.returncode in (0, 1), r.stdout + r.stderr
         (summary,) = (run / "results" / "demo").glob("*/summary.json")
         docs.append(json.loads(summary.read_text()))
     a, b = docs
+    assert a["navigation"] == "vio" and a["ok"] == b["ok"] and a["ate_m"] == b["ate_m"]
     assert abs(a["distance_m"] - b["distance_m"]) < 0.05
     assert a["vision"]["detections_by_class"] == b["vision"]["detections_by_class"]
     assert a["mission_items_reached"] == b["mission_items_reached"]
@@ -362,7 +371,8 @@ def test_demo_is_deterministic_for_a_seed(tmp_path):
 @pytest.mark.parametrize("world", ["hall", "field"])
 def test_demo_flies_the_survey_of_the_other_worlds(tmp_path, world):
     r = subprocess.run([*VEG, "demo", "--world", world, "--seed", "1", "--speed", "max",
-                        "--gcs", "udpout:127.0.0.1:9"], capture_output=True, text=True,
+                        "--nav", "mocap", "--gcs", "udpout:127.0.0.1:9"],
+                       capture_output=True, text=True,
                        cwd=tmp_path, timeout=300)
     assert r.returncode == 0, r.stdout + r.stderr
     assert f"{world}-survey mission" in r.stdout and "touched down and disarmed" in r.stdout
