@@ -53,6 +53,23 @@ def mission_file(world_name: str) -> Path:
 MISSION_FILE = mission_file("maze")
 
 
+def _landed_on_zone(mission, fdi, end_ned) -> tuple[str, bool] | None:
+    """The step "landed on the zone": the true touchdown point within the zone's radius
+    (the mission's last zone, or the one the FDI chose); None after an emergency landing
+    where the vehicle was (no zone to be on). A vehicle that believes it is on the pad can
+    be metres off it on VIO (the field on VIO: 2.6 m off pad3, and it said OK)."""
+    if fdi.landing is None:
+        zone = mission.landing_zones[0] if mission.landing_zones else None
+    else:
+        chosen = fdi.landing.choice.zone.name
+        zone = next((z for z in mission.landing_zones if z.name == chosen), None)
+    if zone is None:
+        return None
+    off = math.hypot(end_ned[0] - zone.n, end_ned[1] - zone.e)
+    return (f"landed on zone {zone.name} ({off:.2f} m from its centre, radius "
+            f"{zone.radius_m:g} m)", off <= zone.radius_m)
+
+
 def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.inf,
         out_root: Path = Path("results/demo"), fault: str = "", world_name: str = "maze",
         gui: bool = False, nav: str = "vio") -> int:
@@ -221,6 +238,9 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
             extra = len(fdi.reports) - sum(f.kind == "motor" for f in faults)
             step("no fault report beyond the injected" + (f" ({extra} more)" if extra > 0
                                                           else ""), extra <= 0)
+        on_zone = _landed_on_zone(mission, fdi, sim.vehicle.state.pos_m)
+        if on_zone is not None:  # the vehicle's belief is not enough: where it truly is
+            step(*on_zone)
     except RuntimeError:
         ok = False
     except KeyboardInterrupt:  # Ctrl-C (or SIGTERM): land, then write what ran
