@@ -39,6 +39,7 @@ from rich.console import Console
 from companion.bench.results import print_table
 from companion.errors import VegError
 from companion.interrupts import Interrupts
+from companion.link.tlog import TlogStreams
 from companion.link.transports import open_transport
 from companion.missionrun import collision_points, collision_text, plot_flight, polyline_distances
 
@@ -132,6 +133,11 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         gcs_link.write(data)  # the FC's telemetry, as a ground station would see it
 
     sim.fc_tx = fc_tx
+    # the raw log: every frame on the FC's UART, both ways, and the vision component's
+    # reports to the GCS, on the flight's own timeline from the wall-clock start
+    tlog = TlogStreams(run_dir / "flight.tlog", epoch_us=int(time.time() * 1e6))
+    sim.uart_tap = lambda t_us, rx, tx: (tlog.feed("to FC", t_us, rx),
+                                         tlog.feed("from FC", t_us, tx))
     gt = GroundTruthWriter(run_dir / "groundtruth.csv")
     sim.ticks_hook.append(lambda s: gt.write(s) if s.step_count % 100 == 0 else None)
     wall0 = time.monotonic()
@@ -151,8 +157,12 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     if MODEL.is_file():
         run_dir.mkdir(parents=True, exist_ok=True)
         vis_codec = Codec(1, 100)  # the vision component (DESIGN.md §3)
-        camera = DemoCamera(sim, run_dir, lambda m: gcs_link.write(vis_codec.pack(m)),
-                            mission.surveillance)
+        def vision_out(msg) -> None:
+            data = vis_codec.pack(msg)
+            gcs_link.write(data)
+            tlog.feed("vision", sim.t_us, data)
+
+        camera = DemoCamera(sim, run_dir, vision_out, mission.surveillance)
         sim.ticks_hook.append(camera)
     else:
         console.print(f"  [yellow]vision off:[/] {MODEL} absent (python -m "
@@ -260,6 +270,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     finally:
         stop.__exit__(None, None, None)
         gt.close()
+        tlog.close()
         if camera is not None:
             camera.close()
         if vio is not None:
@@ -326,6 +337,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         "vision": camera.summary(world) if camera is not None else None,
         "landing_zone": zone.name,
         "world": f"{world_name} seed {seed}", "groundtruth": str(gt.path),
+        "tlog": str(tlog.path), "tlog_frames": dict(tlog.frames),
     }
     run_dir.mkdir(parents=True, exist_ok=True)
     if len(sim.log) > 2:

@@ -155,7 +155,20 @@ def write_report(run_dir: Path, summary: dict, log, events: list[tuple[float, st
         parts.append("<h2>Detections</h2>" + _detections(Path(vision["surveillance_log"])))
     parts.append("<h2>Events</h2><table><tr><th>t s</th><th>event</th></tr>")
     parts += [f"<tr><td>{t:.1f}</td><td>{html.escape(text)}</td></tr>" for t, text in events]
-    parts.append("</table><h2>Link: FC messages by type</h2><table>")
+    parts.append("</table><h2>Raw logs</h2><ul>")
+    if summary.get("tlog"):
+        frames = ", ".join(f"{k}: {v}" for k, v in (summary.get("tlog_frames") or {}).items())
+        parts.append(f"<li>{html.escape(Path(summary['tlog']).name)}: the MAVLink frames "
+                     f"({html.escape(frames)}); MAVProxy and pymavlink read it "
+                     "(<code>mavlogdump.py flight.tlog</code>; the VEG_* messages need "
+                     "Veg's dialect, <code>veg.xml</code>)</li>")
+    if summary.get("groundtruth"):
+        parts.append(f"<li>{html.escape(Path(summary['groundtruth']).name)}: the simulator's "
+                     "true state at 10 Hz</li>")
+    if vision.get("surveillance_log"):
+        parts.append(f"<li>{html.escape(Path(vision['surveillance_log']).name)}: the "
+                     "surveillance log (SQLite; <code>veg log export</code>)</li>")
+    parts.append("</ul><h2>Link: FC messages by type</h2><table>")
     parts += [f"<tr><td>{html.escape(k)}</td><td>{v}</td></tr>"
               for k, v in sorted(link_counts.items())]
     parts.append("</table></body></html>")

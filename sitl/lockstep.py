@@ -186,6 +186,8 @@ class Lockstep:
         self._next_hb_us = 0
         self._mocap_queue: list[tuple[int, bytes]] = []
         self.ticks_hook: list[Callable[[Lockstep], None]] = []
+        # (t_us, bytes to the FC, bytes from it) at every firmware step: a tlog of the UART
+        self.uart_tap: Callable[[int, bytes, bytes], None] | None = None
         self.esc_telemetry_enabled = self.cfg.esc_telemetry
         self.wind = DrydenWind(np.random.default_rng(self.cfg.seed + 7919), self.cfg.wind_m_s,
                                self.cfg.wind_dir_rad, dt_s=1.0 / FW_HZ,
@@ -254,6 +256,8 @@ class Lockstep:
         rx = bytes(self.rx_pending)
         self.rx_pending.clear()
         self.u, tx = self.fw.step(sample, rx)
+        if self.uart_tap is not None:
+            self.uart_tap(self.t_us, rx, tx)
         if tx:
             self.fc_tx(tx)
 

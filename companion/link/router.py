@@ -19,7 +19,6 @@ transmit queues are bounded.
 
 from __future__ import annotations
 
-import struct
 import time
 from collections import defaultdict
 from collections.abc import Callable
@@ -28,6 +27,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 from companion.link.link import MavLink
+from companion.link.tlog import tlog_record
 
 LOCAL = "local"  # the pseudo-link of the components running in this process
 
@@ -98,7 +98,7 @@ class Router:
 
     def _log(self, entry: _Entry, frame: bytes) -> None:
         if entry.tlog is not None:
-            entry.tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + frame)
+            entry.tlog.write(tlog_record(int(time.time() * 1e6), frame))
 
     def _learn(self, msg: Any, source: str) -> None:
         key = (msg.get_srcSystem(), msg.get_srcComponent())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import re
 import socket
@@ -274,8 +275,26 @@ def test_demo_flies_on_vio_by_default_and_a_ground_station_hears_it(tmp_path):
     assert doc["vio"]["relocalisations"] >= 0 and "relocalisations" in r.stdout
     assert isinstance(doc["ate_m"], float) and doc["ate_m"] > 0.0
     html = (tmp_path / doc["report"]).read_text()
-    assert "VIO error against the ground truth" in html
+    assert "VIO error against the ground truth" in html and "Raw logs" in html
     _report_loads_in_a_browser(tmp_path / doc["report"], tmp_path)
+    _tlog_holds_the_flight(tmp_path / doc["tlog"], doc)
+
+
+def _tlog_holds_the_flight(path, doc):
+    """The raw log: pymavlink reads the FC's telemetry, VIO's estimates and the executor's
+    setpoints from it, on the flight's own timeline."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path))
+    seen, stamps = set(), []
+    while (msg := log.recv_match()) is not None:
+        seen.add((msg.get_type(), msg.get_srcSystem(), msg.get_srcComponent()))
+        stamps.append(msg._timestamp)
+    assert {("HEARTBEAT", 1, 1), ("VISION_POSITION_ESTIMATE", 1, 197),
+            ("SET_POSITION_TARGET_LOCAL_NED", 1, 191)} <= seen
+    assert all(b >= a for a, b in itertools.pairwise(stamps))
+    assert abs((stamps[-1] - stamps[0]) - doc["sim_time_s"]) < 1.0
+    assert sum(doc["tlog_frames"].values()) == len(stamps)
 
 
 def _report_loads_in_a_browser(report, tmp_path):
