@@ -37,6 +37,7 @@ import numpy as np
 from rich.console import Console
 
 from companion.bench.results import print_table
+from companion.demo_router import DemoRouterBridge
 from companion.errors import VegError
 from companion.interrupts import Interrupts
 from companion.link.tlog import TlogStreams
@@ -44,6 +45,9 @@ from companion.link.transports import open_transport
 from companion.missionrun import collision_points, collision_text, plot_flight, polyline_distances
 
 MISSIONS_DIR = Path(__file__).resolve().parent.parent / "missions"
+#: the router's per-link counters the summary and the report give
+LINK_COUNTERS = ("rx_msgs", "tx_msgs", "rx_bytes", "tx_bytes", "bad_crc", "dropped_bytes",
+                 "forwarded_in", "forwarded_out", "no_route")
 
 
 def mission_file(world_name: str) -> Path:
@@ -126,13 +130,10 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world=world_name, faults=faults,
                                   gui=gui, mocap=nav == "mocap"))
     world = sim.vehicle.world
-    forward = sim.fc_tx
-
-    def fc_tx(data: bytes) -> None:
-        forward(data)
-        gcs_link.write(data)  # the FC's telemetry, as a ground station would see it
-
-    sim.fc_tx = fc_tx
+    # the companion's router between the FC's UART, the components and the GCS, which can
+    # watch and command the same flight (companion/demo_router.py)
+    bridge = DemoRouterBridge(gcs_link)
+    sim.uart_bridge = bridge
     # the raw log: every frame on the FC's UART, both ways, and the vision component's
     # reports to the GCS, on the flight's own timeline from the wall-clock start
     tlog = TlogStreams(run_dir / "flight.tlog", epoch_us=int(time.time() * 1e6))
@@ -157,9 +158,10 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     if MODEL.is_file():
         run_dir.mkdir(parents=True, exist_ok=True)
         vis_codec = Codec(1, 100)  # the vision component (DESIGN.md §3)
+
         def vision_out(msg) -> None:
             data = vis_codec.pack(msg)
-            gcs_link.write(data)
+            bridge.gcs_write(data)
             tlog.feed("vision", sim.t_us, data)
 
         camera = DemoCamera(sim, run_dir, vision_out, mission.surveillance)
@@ -275,7 +277,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
             camera.close()
         if vio is not None:
             vio.close()
-        gcs_link.close()
+        bridge.router.close()  # and the GCS transport with it
     wall = time.monotonic() - wall0
     pos = np.array([s.pos for s in sim.log])
     planned = np.array([(w.n, w.e) for w in mission.waypoints])
@@ -338,6 +340,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
         "landing_zone": zone.name,
         "world": f"{world_name} seed {seed}", "groundtruth": str(gt.path),
         "tlog": str(tlog.path), "tlog_frames": dict(tlog.frames),
+        "links": {name: {k: v for k, v in st.items() if k in LINK_COUNTERS}
+                  for name, st in bridge.stats().items()},
     }
     run_dir.mkdir(parents=True, exist_ok=True)
     if len(sim.log) > 2:

@@ -58,7 +58,15 @@ class LiveView:
         if self.camera is not None:
             t.add_row("vision", f"{self.camera.pipe.frames} frames, "
                                 f"{len(self.camera.messages)} reports")
-        t.add_row("link", f"{len(sim.messages)} FC messages")
+        bridge = getattr(sim, "uart_bridge", None)
+        if bridge is not None:  # the router's counters: rx/tx frames per link
+            t.add_row("link", "  ".join(f"{name} {st['rx_msgs']}/{st['tx_msgs']}"
+                                        + (f" ({st['no_route']} no route)" if st["no_route"]
+                                           else "")
+                                        for name, st in bridge.stats().items())
+                      + "  (rx/tx frames)")
+        else:
+            t.add_row("link", f"{len(sim.messages)} FC messages")
         self.progress.update(self.task, completed=len(self.executor.reached))
         return Group(t, self.progress)
 

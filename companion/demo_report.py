@@ -168,7 +168,17 @@ def write_report(run_dir: Path, summary: dict, log, events: list[tuple[float, st
     if vision.get("surveillance_log"):
         parts.append(f"<li>{html.escape(Path(vision['surveillance_log']).name)}: the "
                      "surveillance log (SQLite; <code>veg log export</code>)</li>")
-    parts.append("</ul><h2>Link: FC messages by type</h2><table>")
+    parts.append("</ul>")
+    links = summary.get("links") or {}
+    if links:
+        cols = list(next(iter(links.values())))
+        parts.append("<h2>Link statistics (the companion's router)</h2><table><tr><th>link"
+                     "</th>" + "".join(f"<th>{html.escape(c)}</th>" for c in cols) + "</tr>")
+        parts += [f"<tr><td>{html.escape(name)}</td>"
+                  + "".join(f"<td>{st.get(c)}</td>" for c in cols) + "</tr>"
+                  for name, st in links.items()]
+        parts.append("</table>")
+    parts.append("<h2>Link: FC messages by type</h2><table>")
     parts += [f"<tr><td>{html.escape(k)}</td><td>{v}</td></tr>"
               for k, v in sorted(link_counts.items())]
     parts.append("</table></body></html>")

@@ -188,6 +188,9 @@ class Lockstep:
         self.ticks_hook: list[Callable[[Lockstep], None]] = []
         # (t_us, bytes to the FC, bytes from it) at every firmware step: a tlog of the UART
         self.uart_tap: Callable[[int, bytes, bytes], None] | None = None
+        # a router between the companion side (send, messages) and the UART: to_fc(bytes)
+        # -> bytes the FC receives, from_fc(bytes) -> messages for the companion side
+        self.uart_bridge: Any = None
         self.esc_telemetry_enabled = self.cfg.esc_telemetry
         self.wind = DrydenWind(np.random.default_rng(self.cfg.seed + 7919), self.cfg.wind_m_s,
                                self.cfg.wind_dir_rad, dt_s=1.0 / FW_HZ,
@@ -255,15 +258,19 @@ class Lockstep:
         )
         rx = bytes(self.rx_pending)
         self.rx_pending.clear()
+        if self.uart_bridge is not None:  # the companion's router between them (demo)
+            rx = self.uart_bridge.to_fc(rx)
         self.u, tx = self.fw.step(sample, rx)
         if self.uart_tap is not None:
             self.uart_tap(self.t_us, rx, tx)
         if tx:
             self.fc_tx(tx)
+        if self.uart_bridge is not None:
+            self.messages.extend(self.uart_bridge.from_fc(tx))
 
     def fc_tx(self, data: bytes) -> None:
         """What the FC's UART sent this step (the bridge overrides this to forward it)."""
-        if self.cfg.decode_fc_output:
+        if self.cfg.decode_fc_output and self.uart_bridge is None:
             self.messages.extend(self.scanner.feed(data))
 
     def _companion_traffic(self) -> None:

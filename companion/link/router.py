@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from companion.errors import VegError
 from companion.link.link import MavLink
 from companion.link.tlog import tlog_record
 
@@ -95,6 +96,15 @@ class Router:
             tlog_path.parent.mkdir(parents=True, exist_ok=True)
             tlog = tlog_path.open("ab")
         self.links[name] = _Entry(link, tlog)
+
+    def add_route(self, ids: tuple[int, int], name: str) -> None:
+        """A static route: (system, component) ``ids`` lives on link ``name`` before any
+        message from it has taught the router so (mavlink-router's endpoint for a fixed
+        system); a message from ``ids`` elsewhere moves it, as any learnt route."""
+        if name not in self.links:
+            raise VegError(f"router: no link named {name!r} for the route of {ids}")
+        self.routes[ids] = name
+        self.systems[ids[0]].add(name)
 
     def _log(self, entry: _Entry, frame: bytes) -> None:
         if entry.tlog is not None:

@@ -257,10 +257,13 @@ def test_demo_flies_on_vio_by_default_and_a_ground_station_hears_it(tmp_path):
         proc = subprocess.Popen([*VEG, "demo", "--gcs", f"udpout:127.0.0.1:{port}"],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                 cwd=tmp_path)
-        data, _ = gcs.recvfrom(4096)  # a ground station on the GCS port hears the vehicle
+        data, vehicle = gcs.recvfrom(4096)  # a ground station on the GCS port hears it
+        ack = _command_through_the_router(gcs, vehicle)
         out, err = proc.communicate(timeout=580)
     r = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
     assert data[0] == 0xFD
+    # ... and commands it: the companion's router took the GCS's command to the FC
+    assert ack is not None and (ack.get_srcSystem(), ack.get_srcComponent()) == (1, 1)
     assert r.returncode in (0, 1), r.stdout + r.stderr  # 1: the mission failed, said so
     assert "Traceback" not in r.stderr, r.stderr
     assert "No ground truth in the loop" in r.stdout and "Stubbed" not in r.stdout
@@ -278,6 +281,25 @@ def test_demo_flies_on_vio_by_default_and_a_ground_station_hears_it(tmp_path):
     assert "VIO error against the ground truth" in html and "Raw logs" in html
     _report_loads_in_a_browser(tmp_path / doc["report"], tmp_path)
     _tlog_holds_the_flight(tmp_path / doc["tlog"], doc)
+
+
+def _command_through_the_router(gcs, vehicle):
+    """Send the vehicle a MAV_CMD_REQUEST_MESSAGE from a GCS (255, 190) on the demo's GCS
+    port; return the COMMAND_ACK that comes back for it (None if none in 2000 frames)."""
+    from companion.link import dialect
+    from companion.link.framing import Codec, FrameScanner
+
+    codec = Codec(255, 190)
+    mav = dialect.load()
+    cmd = mav.MAV_CMD_REQUEST_MESSAGE
+    gcs.sendto(codec.pack(mav.MAVLink_command_long_message(1, 1, cmd, 0, 0, 0, 0, 0, 0, 0,
+                                                           0)), vehicle)
+    scanner = FrameScanner(Codec())
+    for _ in range(2000):
+        for msg in scanner.feed(gcs.recvfrom(4096)[0]):
+            if msg.get_type() == "COMMAND_ACK" and msg.command == cmd:
+                return msg
+    return None
 
 
 def _tlog_holds_the_flight(path, doc):

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import os
 
+import pytest
+
+from companion.errors import VegError
 from companion.link.framing import Codec
 from companion.link.link import MavLink
 from companion.link.router import Router
@@ -116,3 +119,18 @@ def test_corrupted_bytes_on_a_link_never_stop_routing(mav):
     r.tick()
     assert any(m.get_type() == "ATTITUDE" for m in gcs.got())
     assert r.stats()["fc"]["dropped_bytes"] > 0
+
+
+def test_a_static_route_delivers_before_the_target_has_spoken(mav):
+    r = Router([])
+    fc = Peer(r, "fc", 1, 1)
+    comp = Peer(r, "companion", 1, 191)
+    comp.send(mav.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+    r.tick()
+    assert fc.got() == [] and r.stats()["companion"]["no_route"] == 1  # nobody knows (1, 1)
+    r.add_route((1, 1), "fc")  # as the demo's router does for the FC
+    comp.send(mav.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+    r.tick()
+    assert [m.get_type() for m in fc.got()] == ["COMMAND_LONG"]
+    with pytest.raises(VegError, match="no link named 'gcs'"):
+        r.add_route((255, 190), "gcs")
