@@ -436,6 +436,15 @@ def test_demo_bad_input_is_one_clear_line_exit_2(args, says):
     assert "Traceback" not in r.stderr
 
 
+def test_demo_on_a_gcs_port_in_use_names_the_fix_exit_2():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+        r = veg("demo", "--gcs", f"udpin:127.0.0.1:{port}")
+    assert r.returncode == 2 and f"port {port} is already in use" in r.stderr, r.stderr
+    assert "choose another port" in r.stderr and "Traceback" not in r.stderr
+
+
 def test_mission_validate_export_import(tmp_path):
     from companion.mission.convert import mission_items
     from companion.mission.schema import load_mission
