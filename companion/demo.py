@@ -58,6 +58,21 @@ def mission_file(world_name: str) -> Path:
 MISSION_FILE = mission_file("maze")
 
 
+def _face_model(path: Path | None):
+    """(the face model to match against or None, a line saying which): the store at
+    ``path`` (it must exist), else the default store when it holds anyone."""
+    from companion.vision.facedb import DEFAULT_DB, FaceDB
+
+    if path is not None and not Path(path).is_file():
+        raise VegError(f"--faces-db {path}: no such face database (make one with `veg faces "
+                       "enroll NAME DIR --db FILE`)")
+    db = FaceDB(Path(path) if path is not None else DEFAULT_DB)
+    if not db.names:
+        return None, (f"no face stage: nobody enrolled in {db.path} (`veg faces enroll NAME "
+                      "DIR`)")
+    return db.model(), f"matching against {len(db.names)} enrolled people from {db.path}"
+
+
 def _landed_on_zone(mission, fdi, end_ned) -> tuple[str, bool] | None:
     """The step "landed on the zone": the true touchdown point within the zone's radius
     (the mission's last zone, or the one the FDI chose); None after an emergency landing
@@ -77,13 +92,15 @@ def _landed_on_zone(mission, fdi, end_ned) -> tuple[str, bool] | None:
 
 def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.inf,
         out_root: Path = Path("results/demo"), fault: str = "", world_name: str = "maze",
-        gui: bool = False, nav: str = "vio") -> int:
+        gui: bool = False, nav: str = "vio", faces_db: Path | None = None) -> int:
     """Fly the demo mission and print its summary; return an exit code.
 
     ``fault``: sitl.faults spec(s) to inject (rotor index 0-3, sim time in s); a bad spec
     raises VegError before anything starts. ``nav``: ``mocap`` (ground-truth position and
     landmarks) or ``vio`` (the companion's VIO component on the rendered camera: the FC's
-    only position source and the map's only points).
+    only position source and the map's only points). ``faces_db``: the enrolled people
+    (``veg faces enroll``) the vision stage matches faces against; None: the default store
+    (companion.vision.facedb.DEFAULT_DB) when it holds anyone, else no face stage.
     """
     from companion.fdi.component import FdiComponent
     from companion.fdi.emergency import LandingZone, navigator_planner
@@ -125,6 +142,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     for f in faults:
         console.print(f"  [yellow]fault to inject:[/] {f.describe()}")
     mission = load_mission(path)
+    faces, faces_text = _face_model(faces_db)  # a bad --faces-db fails before the flight
     run_dir = out_root / datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
     gcs_link = open_transport(gcs)
     sim = Lockstep(LockstepConfig(seed=seed, backend="pybullet", world=world_name, faults=faults,
@@ -164,7 +182,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
             bridge.gcs_write(data)
             tlog.feed("vision", sim.t_us, data)
 
-        camera = DemoCamera(sim, run_dir, vision_out, mission.surveillance)
+        console.print(f"  faces: {faces_text}")
+        camera = DemoCamera(sim, run_dir, vision_out, mission.surveillance, faces=faces)
         sim.ticks_hook.append(camera)
     else:
         console.print(f"  [yellow]vision off:[/] {MODEL} absent (python -m "
@@ -336,7 +355,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
             "frame_ms_mean": round(1e3 * float(np.mean(vio.latencies_s)), 1)
             if vio.latencies_s else None, "statustexts": vio.statustexts[-10:]},
         "faults": fault_rows,
-        "vision": camera.summary(world) if camera is not None else None,
+        "vision": ({**camera.summary(world), "faces": faces_text} if camera is not None
+                   else None),
         "landing_zone": zone.name,
         "world": f"{world_name} seed {seed}", "groundtruth": str(gt.path),
         "tlog": str(tlog.path), "tlog_frames": dict(tlog.frames),

@@ -86,6 +86,28 @@ def _detections(db: Path, limit: int = 60) -> str:
     return "\n".join(out)
 
 
+def _face_matches(db: Path, stage: str, limit: int = 40) -> str:
+    """The faces the pipeline found on person detections and whom it named."""
+    from companion.vision.survlog import read_rows
+
+    rows = [r for r in read_rows(db) if r["kind"] == "face"]
+    if not rows:
+        return f"<p>No face found on a person ({html.escape(stage)}).</p>"
+    named = sum(r["label"] != "unknown" for r in rows)
+    out = [f"<p>{len(rows)} faces, {named} named ({html.escape(stage)}).</p>",
+           "<table><tr><th>t s</th><th>frame</th><th>identity</th><th>confidence</th>"
+           "<th>track</th><th>crop</th></tr>"]
+    for r in rows[:limit]:
+        crop = r["crop"]
+        img = (f'<img src="{_file_data(Path(crop))}" height="48">'
+               if crop and Path(crop).is_file() else "")
+        out.append(f"<tr><td>{r['time_us'] / 1e6:.1f}</td><td>{int(r['frame'])}</td>"
+                   f"<td>{html.escape(str(r['label']))}</td><td>{r['confidence']:.2f}</td>"
+                   f"<td>{int(r['track_id'])}</td><td>{img}</td></tr>")
+    out.append("</table>")
+    return "\n".join(out)
+
+
 def _vio_plot(t_s: np.ndarray, err_m: np.ndarray) -> str:
     import matplotlib
 
@@ -153,6 +175,8 @@ def write_report(run_dir: Path, summary: dict, log, events: list[tuple[float, st
         parts.append("<p>No fault injected, none reported.</p>")
     if vision.get("surveillance_log") and Path(vision["surveillance_log"]).is_file():
         parts.append("<h2>Detections</h2>" + _detections(Path(vision["surveillance_log"])))
+        parts.append("<h2>Face matches</h2>" + _face_matches(
+            Path(vision["surveillance_log"]), vision.get("faces", "no face stage")))
     parts.append("<h2>Events</h2><table><tr><th>t s</th><th>event</th></tr>")
     parts += [f"<tr><td>{t:.1f}</td><td>{html.escape(text)}</td></tr>" for t, text in events]
     parts.append("</table><h2>Raw logs</h2><ul>")

@@ -23,9 +23,11 @@ class DemoCamera:
     """A lockstep tick hook: a frame every 1/``rate_hz`` s of flight, through the pipeline."""
 
     def __init__(self, sim, run_dir: Path, send: Callable[[Any], None], surveillance=None,
-                 rate_hz: float = 5.0, min_altitude_m: float = 0.5) -> None:
+                 rate_hz: float = 5.0, min_altitude_m: float = 0.5, faces=None) -> None:
         """``surveillance``: the mission's settings (classes, watch list, minimum
-        confidence; companion.mission.schema.Surveillance); None: all classes at 0.5."""
+        confidence; companion.mission.schema.Surveillance); None: all classes at 0.5.
+        ``faces``: the enrolled people (companion.vision.faces.FaceModel) that the faces
+        on person detections are matched against, as on the vehicle; None: no face stage."""
         from companion.vision.detector import CLASSES, Detector, DetectorConfig
         from companion.vision.pipeline import VisionPipeline
         from companion.vision.survlog import SurveillanceLog
@@ -37,7 +39,8 @@ class DemoCamera:
         classes = tuple(surveillance.classes) if surveillance else CLASSES
         self.pipe = VisionPipeline(
             Detector.load(MODEL, cfg=DetectorConfig(classes=classes)), self.model.K,
-            log=self.log, watch_list=tuple(surveillance.watch_list) if surveillance else (),
+            faces=faces, log=self.log,
+            watch_list=tuple(surveillance.watch_list) if surveillance else (),
             min_confidence=surveillance.min_confidence if surveillance else 0.5)
         self.send = send
         self.period_s = 1.0 / rate_hz

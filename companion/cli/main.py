@@ -31,11 +31,13 @@ def _parse_speed(text: str) -> float:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from pathlib import Path
 
     from companion import demo
 
     return demo.run(seed=args.seed, gcs=args.gcs, speed=_parse_speed(args.speed),
-                    fault=args.fault, world_name=args.world, gui=args.gui, nav=args.nav)
+                    fault=args.fault, world_name=args.world, gui=args.gui, nav=args.nav,
+                    faces_db=Path(args.faces_db) if args.faces_db else None)
 
 
 TRIAL_BENCHES = ("maze", "faults")
@@ -556,6 +558,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fault", default="",
                    help="inject rotor faults, e.g. motor=2,at=40 (rotor 0-3, sim time s; "
                         "thrust=K for a partial loss; ';' for several): the emergency path runs")
+    p.add_argument("--faces-db", default="",
+                   help="face database the vision stage matches faces against (veg faces "
+                        "enroll); default: the default store when anyone is enrolled in it")
     p.set_defaults(func=_cmd_demo)
 
     p = sub.add_parser("bench", help="run a benchmark; writes results/bench/NAME.json")

@@ -4,9 +4,15 @@ from __future__ import annotations
 
 from types import SimpleNamespace
 
-from companion.demo import _landed_on_zone, mission_file
+import numpy as np
+import pytest
+
+from companion.demo import _face_model, _landed_on_zone, mission_file
+from companion.errors import VegError
 from companion.fdi.emergency import HERE, LandingZone
 from companion.mission.schema import load_mission
+from companion.vision import facedb
+from companion.vision.faces import CROP_PX
 
 
 def _fdi(zone_name: str | None):
@@ -30,3 +36,20 @@ def test_landing_counts_only_on_the_zone_where_the_vehicle_truly_is():
     assert ok
     # landing where it was (no zone reachable): no zone to be on, no step
     assert _landed_on_zone(mission, _fdi(HERE), (0.0, 0.0, 0.0)) is None
+
+
+def test_the_demo_matches_faces_against_the_enrolled_store(tmp_path, monkeypatch):
+    with pytest.raises(VegError, match=r"no such face database.*veg faces enroll"):
+        _face_model(tmp_path / "missing.npz")
+    monkeypatch.setattr(facedb, "DEFAULT_DB", tmp_path / "default.npz")  # nobody enrolled
+    model, text = _face_model(None)
+    assert model is None and "no face stage" in text
+    db = facedb.FaceDB(tmp_path / "people.npz")
+    rng = np.random.default_rng(0)
+    for k, name in enumerate(("ana", "ben", "cy")):  # three distinct synthetic "faces"
+        base = rng.integers(0, 255, (CROP_PX, CROP_PX))
+        crops = [np.clip(base + rng.normal(0, 8, base.shape), 0, 255) for _ in range(4)]
+        db.add(name, np.array(crops, dtype=np.uint8), background=k == 2)
+    db.save()
+    model, text = _face_model(tmp_path / "people.npz")
+    assert model is not None and "3 enrolled people" in text
