@@ -75,15 +75,21 @@ def _detections(db: Path, limit: int = 60) -> str:
            "<th>est. north, east m</th><th>crop</th></tr>"]
     for r in shown:
         n, e = r["est_n"], r["est_e"]
-        where = f"{n:.2f}, {e:.2f}" if n is not None and math.isfinite(n) else "-"
-        crop = r["crop"]
-        img = (f'<img src="{_file_data(Path(crop))}" height="48">'
-               if crop and Path(crop).is_file() else "")
-        out.append(f"<tr><td>{r['time_us'] / 1e6:.1f}</td><td>{int(r['frame'])}</td>"
-                   f"<td>{html.escape(str(r['label']))}</td><td>{r['confidence']:.2f}</td>"
-                   f"<td>{int(r['track_id'])}</td><td>{where}</td><td>{img}</td></tr>")
+        out.append(_log_row(r, f"{n:.2f}, {e:.2f}" if n is not None and math.isfinite(n)
+                            else "-"))
     out.append("</table>")
     return "\n".join(out)
+
+
+def _log_row(r: dict, *extra: str) -> str:
+    """A surveillance-log row: time, frame, label, confidence, track, ``extra`` cells, crop."""
+    crop = r["crop"]
+    img = (f'<img src="{_file_data(Path(crop))}" height="48">'
+           if crop and Path(crop).is_file() else "")
+    cells = "".join(f"<td>{c}</td>" for c in extra)
+    return (f"<tr><td>{r['time_us'] / 1e6:.1f}</td><td>{int(r['frame'])}</td>"
+            f"<td>{html.escape(str(r['label']))}</td><td>{r['confidence']:.2f}</td>"
+            f"<td>{int(r['track_id'])}</td>{cells}<td>{img}</td></tr>")
 
 
 def _face_matches(db: Path, stage: str, limit: int = 40) -> str:
@@ -97,13 +103,7 @@ def _face_matches(db: Path, stage: str, limit: int = 40) -> str:
     out = [f"<p>{len(rows)} faces, {named} named ({html.escape(stage)}).</p>",
            "<table><tr><th>t s</th><th>frame</th><th>identity</th><th>confidence</th>"
            "<th>track</th><th>crop</th></tr>"]
-    for r in rows[:limit]:
-        crop = r["crop"]
-        img = (f'<img src="{_file_data(Path(crop))}" height="48">'
-               if crop and Path(crop).is_file() else "")
-        out.append(f"<tr><td>{r['time_us'] / 1e6:.1f}</td><td>{int(r['frame'])}</td>"
-                   f"<td>{html.escape(str(r['label']))}</td><td>{r['confidence']:.2f}</td>"
-                   f"<td>{int(r['track_id'])}</td><td>{img}</td></tr>")
+    out += [_log_row(r) for r in rows[:limit]]
     out.append("</table>")
     return "\n".join(out)
 
