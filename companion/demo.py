@@ -75,7 +75,8 @@ def _face_model(path: Path | None):
 
 def _landed_on_zone(mission, fdi, end_ned) -> tuple[str, bool] | None:
     """The step "landed on the zone": the true touchdown point within the zone's radius
-    (the mission's last zone, or the one the FDI chose); None after an emergency landing
+    (the mission's first landing zone, where its survey lands, as for the summary's landing
+    offset; or the one the FDI chose); None after an emergency landing
     where the vehicle was (no zone to be on). A vehicle that believes it is on the pad can
     be metres off it on VIO (the field on VIO: 2.6 m off pad3, and it said OK)."""
     if fdi.landing is None:
