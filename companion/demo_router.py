@@ -36,12 +36,12 @@ class DemoRouterBridge:
         comp_near, self._comp_far = inproc_pair("demo-companion")
         self.router.add_link("fc", MavLink(fc_near))
         self.router.add_link("companion", MavLink(comp_near))
-        self.router.add_link("gcs", MavLink(gcs))
+        self._gcs = MavLink(gcs)
+        self.router.add_link("gcs", self._gcs)
         # the FC's place is known before it first speaks (a static route, like
         # mavlink-router's): the companion's first commands must not be dropped
         self.router.add_route(FC_IDS, "fc")
         self._scanner = FrameScanner(Codec())
-        self.gcs = gcs
 
     def to_fc(self, data: bytes) -> bytes:
         """What the components sent the FC this step in; what the router delivers to the
@@ -59,9 +59,10 @@ class DemoRouterBridge:
         self.router.tick()
         return self._scanner.feed(self._comp_far.read())
 
-    def gcs_write(self, data: bytes) -> None:
-        """A component's report for the ground station only (vision)."""
-        self.gcs.write(data)
+    def gcs_write(self, frame: bytes) -> None:
+        """A component's report (one packed frame) for the ground station only (vision);
+        counted in the GCS link's tx counters like the routed frames."""
+        self._gcs.send_frame(frame)
 
     def stats(self) -> dict[str, dict]:
         """Per-link counters (companion.link.router.Router.stats)."""

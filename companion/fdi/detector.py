@@ -89,8 +89,8 @@ class ModelFdiConfig:
     # false second fault), so it is left out; roll, pitch and thrust still separate rotors
     spin_gate_rad_s: float = 3.0
     # ground contact (module docstring): the floor's push once read 2 g against 0.63 g from
-    # the rotors (-8.5 sigma) and summed a false second fault in one interval; in flight the
-    # vertical residual stays within +-4 sigma (the maze and fault demos, VIO and mocap)
+    # the rotors (-8.5 sigma) and summed a false second fault in one interval; in the air on
+    # that flight (the VIO fault demo, 1236 intervals) it stayed within +-0.6 sigma
     contact_sigma: float = 5.0
     contact_hold_s: float = 0.5
 
