@@ -11,7 +11,13 @@ heading. Factors:
 * Vision: a landmark L(j) per track once triangulated (``triangulatePoint3`` from the
   estimated camera poses, accepted when in front of every camera and within 2 px), then a
   ``GenericProjectionFactorCal3_S2`` per observation through the camera-IMU extrinsics,
-  with a Huber loss against the outliers the front end missed.
+  with a Huber loss against the outliers the front end missed. After each update a landmark
+  whose newest observation is more than ``outlier_px`` from its projection, or that the
+  newest camera has behind it or within ``min_depth_m``, is rejected: its factors are
+  removed with the next update and its track is not used again (ORB-SLAM's and VINS-Mono's
+  outlier rejection after optimisation). Huber bounds a bad observation's pull but not its
+  Jacobian: a KLT track that slid along a wall's edge dragged its landmark to 8 cm before
+  the camera, and the next Gauss-Newton step threw the pose 2 m (recorded maze flight).
 * Initialisation: the vehicle starts at rest (on the ground), and VIO waits for a still
   window (``rest_window`` IMU samples with small spread: a vehicle settling on its legs
   after boot rotates slowly, and averaging that in is a gyro-bias error): its mean
@@ -70,6 +76,9 @@ class VioConfig:
     # ATE as GTSAM's default 1e-5 (to the millimetre) in 40 % less time per frame
     min_obs_triangulate: int = 3
     max_reproj_px: float = 2.0
+    outlier_px: float = 10.0  # a landmark whose newest observation lies this far (5 pixel
+    # sigmas) from its projection after an update, or that is behind or within min_depth_m
+    # of the newest camera, is an outlier: its factors are removed (module notes)
     min_depth_m: float = 0.2
     max_depth_m: float = 30.0
     min_ray_angle_deg: float = 1.5  # triangulation baseline: rays this far apart at least
@@ -176,6 +185,9 @@ class VioBackend:
         self.zupts = 0
         self._reset_t = -np.inf
         self._tracks: dict[int, _Track] = {}
+        self._rejected: set[int] = set()  # outlier tracks: never used again
+        self._remove_keys: set[int] = set()  # their landmarks: factors go at the next update
+        self.outliers = 0  # landmarks rejected
         self._next_landmark = 0
         self.states: list[VioState] = []
 
@@ -219,15 +231,58 @@ class VioBackend:
             params.relinearizeSkip = self.cfg.isam_relinearize_skip
             self.smoother = gtsam.IncrementalFixedLagSmoother(self.cfg.lag_s, params)
         self.estimate = gtsam.Values()
+        self._remove_keys = set()  # factors of the smoother before, if any
 
     def _update(self, graph, values, stamps: dict[int, float]) -> None:
         ts = gtsam.FixedLagSmootherKeyTimestampMap()
         for key, t in stamps.items():
             ts.insert((key, t))
-        self.smoother.update(graph, values, ts)
+        self.smoother.update(graph, values, ts, self._factors_of(self._remove_keys))
+        self._remove_keys = set()
         for _ in range(self.cfg.extra_iterations if self.cfg.smoother != "batch" else 0):
             self.smoother.update()  # iSAM2 takes one Gauss-Newton step per update
         self.estimate = self.smoother.calculateEstimate()
+
+    def _factors_of(self, keys: set[int]) -> list[int]:
+        """The smoother's indices of the projection factors on any of ``keys``. The
+        landmark keeps its prior (it stays well-posed until it is marginalised) and what
+        marginalisation made of its older factors: that linear factor holds poses and
+        velocities too, and removing it unanchored the window (ATE 0.08 -> 0.44 m)."""
+        if not keys:
+            return []
+        factors = self.smoother.getFactors()
+        out = []
+        for i in range(factors.size()):
+            f = factors.at(i)
+            if isinstance(f, gtsam.GenericProjectionFactorCal3_S2) and f.keys()[1] in keys:
+                out.append(i)
+        return out
+
+    def _reject_outliers(self, k: int) -> None:
+        """Mark the landmarks observed in keyframe ``k`` that its estimate contradicts
+        (see ``outlier_px``): their factors go with the next update."""
+        c = self.cfg
+        seen = [(tid, tr) for tid, tr in self._tracks.items()
+                if tr.key is not None and tr.obs and tr.obs[-1][0] == k
+                and self.estimate.exists(tr.key)]
+        if not seen:
+            return
+        cam = self.estimate.atPose3(X(k)).compose(self.body_P_cam)
+        rot, centre = cam.rotation().matrix(), np.asarray(cam.translation(), float)
+        pts = np.array([self.estimate.atPoint3(tr.key) for _, tr in seen])
+        pc = (pts - centre) @ rot  # p_c = R^T (p_w - t), row-wise
+        px = np.array([tr.obs[-1][1] for _, tr in seen])
+        depth = pc[:, 2]
+        safe = np.where(depth > 1e-9, depth, 1.0)
+        uv = np.column_stack([self.calib.fx * pc[:, 0] / safe + self.calib.cx,
+                              self.calib.fy * pc[:, 1] / safe + self.calib.cy])
+        bad = (depth < c.min_depth_m) | (np.linalg.norm(uv - px, axis=1) > c.outlier_px)
+        for (tid, tr), b in zip(seen, bad, strict=True):
+            if b:
+                self._remove_keys.add(tr.key)
+                self._rejected.add(tid)
+                del self._tracks[tid]
+                self.outliers += 1
 
     def _gyro_bias(self) -> np.ndarray:
         return np.asarray(self._bias.gyroscope(), float) if self._started else np.zeros(3)
@@ -329,6 +384,8 @@ class VioBackend:
         cams = {kk: _Camera.of(pose, self.body_P_cam) for kk, pose in poses.items()}
         seen = set()
         for tid, px in zip(tf.ids.tolist(), tf.px, strict=True):
+            if tid in self._rejected:
+                continue
             seen.add(tid)
             tr = self._tracks.setdefault(tid, _Track())
             tr.obs.append((k, np.asarray(px, float)))
@@ -361,6 +418,7 @@ class VioBackend:
         self._k = k
         self._t_kf = tf.t_s
         self._take_estimate()
+        self._reject_outliers(k)
 
     def _triangulate(self, obs, cams: dict) -> np.ndarray | None:
         """A landmark from its observations ``(keyframe, pixel)``, or None when the views
@@ -498,6 +556,10 @@ class VioBackend:
         """(k, 3) world positions of the estimated landmarks (those of ``ids`` if given,
         seen in at least ``min_obs`` keyframes)."""
         return self.landmarks_with_ids(ids, min_obs)[0]
+
+    def rejected(self, tid: int) -> bool:
+        """Was track ``tid`` rejected as an outlier (and is no longer used)?"""
+        return tid in self._rejected
 
     def landmarks_with_ids(self, ids=None, min_obs: int = 1) -> tuple[np.ndarray, list[int]]:
         """Like :meth:`landmarks`, with the track id of each point."""
