@@ -273,9 +273,7 @@ class VioBackend:
         pc = (pts - centre) @ rot  # p_c = R^T (p_w - t), row-wise
         px = np.array([tr.obs[-1][1] for _, tr in seen])
         depth = pc[:, 2]
-        safe = np.where(depth > 1e-9, depth, 1.0)
-        uv = np.column_stack([self.calib.fx * pc[:, 0] / safe + self.calib.cx,
-                              self.calib.fy * pc[:, 1] / safe + self.calib.cy])
+        uv = self._pixels(np.column_stack([pc[:, :2], np.where(depth > 1e-9, depth, 1.0)]))
         bad = (depth < c.min_depth_m) | (np.linalg.norm(uv - px, axis=1) > c.outlier_px)
         for (tid, tr), b in zip(seen, bad, strict=True):
             if b:
@@ -283,6 +281,12 @@ class VioBackend:
                 self._rejected.add(tid)
                 del self._tracks[tid]
                 self.outliers += 1
+
+    def _pixels(self, pc: np.ndarray) -> np.ndarray:
+        """Pinhole projection (Cal3_S2, no skew: what PinholeCameraCal3_S2.project gives) of
+        points in camera axes (n, 3), all at once."""
+        return np.column_stack([self.calib.fx * pc[:, 0] / pc[:, 2] + self.calib.cx,
+                                self.calib.fy * pc[:, 1] / pc[:, 2] + self.calib.cy])
 
     def _gyro_bias(self) -> np.ndarray:
         return np.asarray(self._bias.gyroscope(), float) if self._started else np.zeros(3)
@@ -414,6 +418,8 @@ class VioBackend:
                     gtsam.Point2(*pp), self.pix_noise, X(kk), tr.key, self.K, self.body_P_cam))
         for tid in [t for t in self._tracks if t not in seen]:
             del self._tracks[tid]  # lost tracks: their factors stay, no new ones
+        if len(tf.ids):  # a lost track's id never comes back (frontend): forget it
+            self._rejected.intersection_update(tf.ids.tolist())
         self._update(g, vals, stamps)
         self._k = k
         self._t_kf = tf.t_s
@@ -440,13 +446,12 @@ class VioBackend:
         widest = math.degrees(math.acos(float(np.clip((rays @ rays.T).min(), -1.0, 1.0))))
         if widest < c.min_ray_angle_deg:
             return None  # too little baseline: the depth is not determined
-        # the point in each camera's frame, p_c = R^T (p_w - t), and its pinhole projection
-        # (Cal3_S2, no skew: what PinholeCameraCal3_S2.project gives), all views at once
+        # the point in each camera's frame, p_c = R^T (p_w - t), and its pixels, all views
+        # at once
         pc = np.einsum("nji,nj->ni", np.array([v.rot for v in views]), pt - centres)
         if not np.all((pc[:, 2] > c.min_depth_m) & (pc[:, 2] < c.max_depth_m)):
             return None
-        uv = np.column_stack([self.calib.fx * pc[:, 0] / pc[:, 2] + self.calib.cx,
-                              self.calib.fy * pc[:, 1] / pc[:, 2] + self.calib.cy])
+        uv = self._pixels(pc)
         if np.any(np.linalg.norm(uv - np.array([pp for _, pp in obs]), axis=1)
                   > c.max_reproj_px):
             return None
