@@ -20,7 +20,7 @@ from companion.errors import VegError
 REPO = Path(__file__).resolve().parent.parent
 FW_DIR = REPO / "fc_firmware"
 LIB_PATH = FW_DIR / "build" / "host" / "libvegfc.so"
-ABI_VERSION = 3
+ABI_VERSION = 4
 TX_CAP = 8192
 
 MODES = (
@@ -94,6 +94,8 @@ class FcDebug(C.Structure):
         ("bad_vision", C.c_uint32),
         ("cmd_refused", C.c_uint32),
         ("sat_steps", C.c_uint32),
+        ("lift_lp_m_s2", C.c_float),
+        ("landed_steps", C.c_uint16),
     ]
 
     @property

@@ -31,6 +31,9 @@ typedef uint32_t fc_time_t;
 #define FC_COMP_ID 1 /* MAV_COMP_ID_AUTOPILOT1 */
 #define FC_POS_HIST 8 /* past position estimates kept for vision latency compensation */
 #define FC_POS_HIST_STEPS (FC_LOOP_HZ / 50) /* steps between history entries: 20 ms */
+/* Touchdown evidence held this long is ground contact (PX4's land detector stage before
+ * "landed"): the mixer then stops raising the collective to keep attitude authority. */
+#define FC_GROUND_CONTACT_STEPS (FC_LOOP_HZ / 10)
 
 /* Flight modes (PX4 main/sub-mode encoding is used on the wire; see fc_mavlink.c). */
 typedef enum {
@@ -83,7 +86,7 @@ typedef struct {
   /* translational estimate (NED) */
   float pos[3], vel[3], acc_bias[3];
   float acc_ned[3]; /* last specific-force-derived acceleration */
-  float lift_lp_m_s2; /* -accel z (FRD), low-passed: what carries the body up, per kg */
+  float lift_lp_m_s2; /* vertical specific force (-z NED), low-passed: what carries the body up, per kg */
   float pos_hist[FC_POS_HIST][3];
   uint8_t hist_head, hist_count, hist_div;
   fc_time_t hist_t_us;
@@ -165,7 +168,7 @@ typedef struct fc_state {
   float hold_yaw;
   float takeoff_alt_m;   /* target altitude (NED z, negative up) */
   float home[3];
-  uint16_t landed_steps;
+  uint16_t landed_steps;  /* steps in a row with touchdown evidence (fc_modes.c) */
 
   /* manual control (MANUAL_CONTROL), normalised -1..1 (throttle 0..1) */
   float stick[4];

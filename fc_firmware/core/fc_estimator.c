@@ -17,6 +17,7 @@
 #define BARO_BIAS_K 0.002f        /* per step: baro follows vision slowly */
 #define AHRS_FLIGHT_SCALE 0.1f /* accel weight in flight without vision attitude */
 #define VISION_ATT_FRESH_US 300000u
+#define VISION_ATT_MAX_AGE_S 0.2f /* older than this: carried 0.2 s (a stamp gone wrong) */
 #define HIST_DT_US (1000000u / FC_LOOP_HZ * FC_POS_HIST_STEPS)
 
 float fc_estimator_baro_alt_m(float pa) { return (101325.0f - pa) * BARO_M_PER_PA; }
@@ -115,9 +116,11 @@ static void attitude_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
 static void translation_step(fc_state_t *st, const fc_inputs_t *in, float dt) {
   fc_estimator_t *e = &st->est;
   float f_ned[3];
-  /* first-order low-pass, alpha = dt / (tau + dt) */
-  e->lift_lp_m_s2 += dt / (LIFT_LP_S + dt) * (-in->accel_m_s2[2] - e->lift_lp_m_s2);
   fc_quat_rotate(&e->q, in->accel_m_s2, f_ned);
+  /* first-order low-pass, alpha = dt / (tau + dt), of the vertical (NED) specific force: a
+   * body resting tilted on the floor still reads 1 g there, where its body z reads g cos(tilt)
+   * (0.89 g at the 27 deg a three-rotor touchdown left it at) */
+  e->lift_lp_m_s2 += dt / (LIFT_LP_S + dt) * (-f_ned[2] - e->lift_lp_m_s2);
   /* a = R f + g (NED: gravity is +z) */
   f_ned[2] += FC_G;
   for (int i = 0; i < 3; i++) {
@@ -226,7 +229,7 @@ static void vision_correct(fc_state_t *st, fc_time_t stamp_us, const float pos[3
  * rotate the estimate toward it by `frac` (the whole heading on a first fix or reset, tilt
  * then stays with the IMU); err = 2 vec(q^-1 (x) q_vis) also drives the gyro-bias estimate. */
 static void vision_attitude(fc_estimator_t *e, const float att[2], float yaw, float frac,
-                            uint8_t whole_heading, float dt_s) {
+                            uint8_t whole_heading, float dt_s, float age_s) {
   fc_quat_t qv;
   if (whole_heading) {
     float r0, p0, y0;
@@ -234,6 +237,18 @@ static void vision_attitude(fc_estimator_t *e, const float att[2], float yaw, fl
     fc_quat_from_euler(r0, p0, yaw, &qv);
   } else {
     fc_quat_from_euler(att[0], att[1], yaw, &qv);
+    /* The attitude is age_s old (its frame's time): carry it to now with the body rate,
+     * q_now = q_vis (x) exp(w age / 2), w held over the age. Without it a motor-loss spin
+     * (19 rad/s) against VIO estimates ~45 ms old pulled the heading 0.87 rad behind the
+     * truth, and the position loop, steering in axes turned by that much, swung the
+     * three-rotor descent +-0.5 m (veg demo --fault motor=3,at=26). */
+    const float *w = e->rate_rad_s;
+    float wn = sqrtf(fc_dot(w, w, 3));
+    if (wn > 1e-3f) {
+      float h = 0.5f * wn * age_s, k = sinf(h) / wn;
+      fc_quat_t dq = {cosf(h), k * w[0], k * w[1], k * w[2]};
+      fc_quat_mul(&qv, &dq, &qv);
+    }
   }
   fc_quat_t qe;
   fc_quat_conj_mul(&e->q, &qv, &qe);
@@ -264,7 +279,10 @@ void fc_estimator_vision(fc_state_t *st, fc_time_t stamp_us, const float pos[3],
   }
   if (fc_finitef(yaw) && fc_finitef(att[0]) && fc_finitef(att[1])) {
     float frac = (first || reset) ? 1.0f : fc_clampf(FC_PARAM(st, AHRS_YAW_K) * dt_s, 0.0f, 1.0f);
-    vision_attitude(e, att, yaw, frac, first || reset, dt_s);
+    int32_t age_us = FC_TDIFF(st->now_us, stamp_us) +
+                     (int32_t)(FC_PARAM(st, EST_VIS_LAG_MS) * 1000.0f);
+    float age_s = fc_clampf((float)age_us * 1e-6f, 0.0f, VISION_ATT_MAX_AGE_S);
+    vision_attitude(e, att, yaw, frac, first || reset, dt_s, age_s);
     e->vision_att_t_us = st->now_us;
   }
   e->vision_reset_counter = reset_counter;

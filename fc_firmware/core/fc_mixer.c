@@ -73,8 +73,19 @@ static void mix(fc_state_t *st, float t[FC_MOTORS], int8_t lost) {
     hi *= k;
     sat = 1;
   }
-  /* 2. collective shifted (sacrificed) so that every rotor stays inside [0, TMAX] */
+  /* 2. collective shifted (sacrificed) so that every rotor stays inside [0, TMAX]. With
+   * ground contact it is never raised: the roll/pitch differential is scaled down to fit
+   * under it instead (PX4's airmode off; ArduPilot lowers its throttle mix when landing).
+   * Raising it there turned a low thrust asked into hover thrust on the rotors that push a
+   * vehicle tipped on the floor up: a three-rotor touchdown then hopped and slid for 2 s. */
   float base = st->thrust_sp_n * 0.25f;
+  if (st->landed_steps >= FC_GROUND_CONTACT_STEPS && base < -lo) {
+    float k = base > 0.0f ? base / -lo : 0.0f; /* lo < 0 here */
+    for (uint8_t i = 0; i < FC_MOTORS; i++) rp[i] *= k;
+    hi *= k;
+    lo = -base;
+    sat = 1;
+  }
   float b = fc_clampf(base, -lo, TMAX - hi);
   if (b != base) sat = 1;
   /* 3. yaw: commanded (four rotors), scaled by ky <= 1 so that no rotor leaves [0, TMAX]

@@ -143,8 +143,10 @@ static void failsafes(fc_state_t *st, const fc_inputs_t *in) {
 /* Touchdown: descending, and either the thrust asked for below 0.75 of hover while the
  * estimate says the vehicle no longer sinks, or the thrust asked for below half of hover
  * while something other than the rotors carries the vehicle. In the air the accelerometer
- * reads the rotors' thrust per kg, on the ground the floor's push too (about 1 g): PX4's
- * land detector's ground-contact test, independent of the position estimate. Half of hover
+ * reads the rotors' thrust per kg, on the ground the floor's push too (about 1 g, read
+ * upwards in NED: fc_estimator.c): PX4's land detector's ground-contact test, independent of
+ * the position estimate. Evidence held FC_GROUND_CONTACT_STEPS is ground contact, and the
+ * mixer then stops raising the collective for attitude (fc_mixer.c). Half of hover
  * keeps it from firing in the air on a wrong thrust model: reading 0.9 g there would need
  * the rotors to give 1.8 times the thrust asked for (a mass parameter 40 % high gives 1.4,
  * and at 0.75 of hover this test disarmed such a vehicle in the air: tests/firmware/

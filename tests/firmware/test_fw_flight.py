@@ -10,6 +10,7 @@ import pytest
 
 from sitl.firmware import FS_COMPANION_LOST, FS_VISION_LOST, lqr_gains
 from sitl.lockstep import Lockstep, LockstepConfig
+from sitl.rigid_body import quat_to_euler
 from tests.firmware.conftest import flying
 
 pytestmark = pytest.mark.sitl
@@ -198,6 +199,32 @@ def test_fdi_emergency_enters_motor_loss_mode(sim):
                                                   sim.vehicle.state.q[2] ** 2), -1, 1)))
     assert vz < 1.0, f"touchdown at {vz:.2f} m/s"
     assert tilt < 15.0, f"touchdown tilted {tilt:.0f} deg"
+
+
+def test_motor_loss_spin_keeps_the_heading_with_late_vision():
+    """Vision attitude is carried to now with the gyro before it corrects the estimate: in a
+    motor-loss spin (~15-20 rad/s) VIO's estimates, 50 ms old at 5 Hz, otherwise pull the
+    heading behind the truth by rate x age (0.87 rad in the VIO fault demo) and the position
+    loop steers the three-rotor descent in turned axes."""
+    sim = Lockstep(LockstepConfig(seed=3, mocap_hz=5.0, mocap_latency_s=0.05))
+    assert sim.wait_healthy(5.0)
+    flying(sim, 2.0)
+    hold = _truth(sim).pos_m.copy()
+    sim.vehicle.rotors.faults.thrust_scale[0] = 0.0
+    assert sim.command(sim.mav.VEG_CMD_DO_MOTOR_LOSS, 0, 0) == 0
+    worst_heading, worst_rate, worst_xy = 0.0, 0.0, 0.0
+    while _truth(sim).pos_m[2] < -0.15 and sim.t_s < 60.0:
+        sim.run(0.02)
+        d, s = sim.fw.debug(), _truth(sim)
+        est_yaw = math.atan2(2 * (d.q[0] * d.q[3] + d.q[1] * d.q[2]),
+                             1 - 2 * (d.q[2] ** 2 + d.q[3] ** 2))
+        err = (est_yaw - quat_to_euler(s.q)[2] + math.pi) % (2 * math.pi) - math.pi
+        worst_heading = max(worst_heading, abs(err))
+        worst_rate = max(worst_rate, abs(s.rate_rad_s[2]))
+        worst_xy = max(worst_xy, float(np.linalg.norm(s.pos_m[:2] - hold[:2])))
+    assert worst_rate > 10.0  # it did spin
+    assert worst_heading < 0.2, f"heading {worst_heading:.2f} rad off at {worst_rate:.0f} rad/s"
+    assert worst_xy < 0.4, f"descent strayed {worst_xy:.2f} m"
 
 
 def test_each_controller_flies(sim):

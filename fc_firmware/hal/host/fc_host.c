@@ -93,6 +93,8 @@ void vfc_debug(const vfc_t *h, vfc_debug_t *d) {
   d->bad_vision = s->counters.bad_vision;
   d->cmd_refused = s->counters.cmd_refused;
   d->sat_steps = s->sat_steps;
+  d->lift_lp_m_s2 = s->est.lift_lp_m_s2;
+  d->landed_steps = s->landed_steps;
 }
 
 int vfc_param_get(const vfc_t *h, const char *name, float *value) {

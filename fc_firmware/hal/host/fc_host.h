@@ -11,7 +11,7 @@
 
 #include "fc.h"
 
-#define VFC_ABI_VERSION 3
+#define VFC_ABI_VERSION 4
 
 typedef struct {
   fc_state_t st;
@@ -30,6 +30,8 @@ typedef struct {
   float target_pos[3], target_vel[3];
   uint32_t rx_msgs, rx_errors, rx_unhandled, tx_overflow, bad_targets, bad_vision, cmd_refused;
   uint32_t sat_steps;
+  float lift_lp_m_s2; /* the touchdown test's low-passed lift per kg */
+  uint16_t landed_steps;
 } vfc_debug_t;
 
 int vfc_abi_version(void);
