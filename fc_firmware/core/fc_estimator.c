@@ -239,7 +239,7 @@ static void vision_attitude(fc_estimator_t *e, const float att[2], float yaw, fl
     fc_quat_from_euler(att[0], att[1], yaw, &qv);
     /* The attitude is age_s old (its frame's time): carry it to now with the body rate,
      * q_now = q_vis (x) exp(w age / 2), w held over the age. Without it a motor-loss spin
-     * (19 rad/s) against VIO estimates ~45 ms old pulled the heading 0.87 rad behind the
+     * (19 rad/s) against VIO estimates 50 ms old pulled the heading 0.87 rad behind the
      * truth, and the position loop, steering in axes turned by that much, swung the
      * three-rotor descent +-0.5 m (veg demo --fault motor=3,at=26). */
     const float *w = e->rate_rad_s;

@@ -216,8 +216,7 @@ def test_motor_loss_spin_keeps_the_heading_with_late_vision():
     while _truth(sim).pos_m[2] < -0.15 and sim.t_s < 60.0:
         sim.run(0.02)
         d, s = sim.fw.debug(), _truth(sim)
-        est_yaw = math.atan2(2 * (d.q[0] * d.q[3] + d.q[1] * d.q[2]),
-                             1 - 2 * (d.q[2] ** 2 + d.q[3] ** 2))
+        est_yaw = quat_to_euler(np.array(d.q))[2]
         err = (est_yaw - quat_to_euler(s.q)[2] + math.pi) % (2 * math.pi) - math.pi
         worst_heading = max(worst_heading, abs(err))
         worst_rate = max(worst_rate, abs(s.rate_rad_s[2]))
