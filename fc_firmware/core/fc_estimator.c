@@ -204,9 +204,8 @@ static void vision_reanchor(fc_state_t *st, const float pos[3], uint8_t reset) {
  * timestamp (kept in pos_hist every 20 ms), and the correction is applied now to the
  * current state and to the stored history (so later, older measurements are not corrected
  * twice). Per-update gains form an alpha-beta-gamma filter (Kalata 1984) on each axis. */
-static void vision_correct(fc_state_t *st, fc_time_t stamp_us, const float pos[3]) {
+static void vision_correct(fc_state_t *st, fc_time_t t_meas, const float pos[3]) {
   fc_estimator_t *e = &st->est;
-  fc_time_t t_meas = stamp_us - (fc_time_t)(FC_PARAM(st, EST_VIS_LAG_MS) * 1000.0f);
   const float *ref = e->pos;
   if (e->hist_count > 0 && FC_TDIFF(e->hist_t_us, t_meas) > (int32_t)(HIST_DT_US / 2)) {
     uint32_t back = (FC_ELAPSED(e->hist_t_us, t_meas) + HIST_DT_US / 2) / HIST_DT_US;
@@ -272,16 +271,17 @@ void fc_estimator_vision(fc_state_t *st, fc_time_t stamp_us, const float pos[3],
   float dt_s = e->vision_seen ? (float)FC_ELAPSED(st->now_us, e->vision_t_us) * 1e-6f : 0.0f;
   uint8_t first = !e->vision_seen;
   uint8_t reset = e->vision_seen && reset_counter != e->vision_reset_counter;
+  /* when the measurement was taken: its stamp less the extra lag (EST_VIS_LAG_MS) */
+  fc_time_t t_meas = stamp_us - (fc_time_t)(FC_PARAM(st, EST_VIS_LAG_MS) * 1000.0f);
   if (first || reset) {
     vision_reanchor(st, pos, reset);
   } else {
-    vision_correct(st, stamp_us, pos);
+    vision_correct(st, t_meas, pos);
   }
   if (fc_finitef(yaw) && fc_finitef(att[0]) && fc_finitef(att[1])) {
     float frac = (first || reset) ? 1.0f : fc_clampf(FC_PARAM(st, AHRS_YAW_K) * dt_s, 0.0f, 1.0f);
-    int32_t age_us = FC_TDIFF(st->now_us, stamp_us) +
-                     (int32_t)(FC_PARAM(st, EST_VIS_LAG_MS) * 1000.0f);
-    float age_s = fc_clampf((float)age_us * 1e-6f, 0.0f, VISION_ATT_MAX_AGE_S);
+    float age_s = fc_clampf((float)FC_TDIFF(st->now_us, t_meas) * 1e-6f, 0.0f,
+                            VISION_ATT_MAX_AGE_S);
     vision_attitude(e, att, yaw, frac, first || reset, dt_s, age_s);
     e->vision_att_t_us = st->now_us;
   }
