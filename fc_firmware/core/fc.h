@@ -34,6 +34,10 @@ typedef uint32_t fc_time_t;
 /* Touchdown evidence held this long is ground contact (PX4's land detector stage before
  * "landed"): the mixer then stops raising the collective to keep attitude authority. */
 #define FC_GROUND_CONTACT_STEPS (FC_LOOP_HZ / 10)
+/* ... and stays ground contact this long after the evidence stops (hysteresis, as PX4's land
+ * detector holds its states): a vehicle bouncing on the floor loses the evidence for a few
+ * steps per bounce, and each loss let the mixer raise the collective again into a hop */
+#define FC_GROUND_CONTACT_HOLD_STEPS (FC_LOOP_HZ * 3 / 10)
 
 /* Flight modes (PX4 main/sub-mode encoding is used on the wire; see fc_mavlink.c). */
 typedef enum {
@@ -169,6 +173,7 @@ typedef struct fc_state {
   float takeoff_alt_m;   /* target altitude (NED z, negative up) */
   float home[3];
   uint16_t landed_steps;  /* steps in a row with touchdown evidence (fc_modes.c) */
+  uint8_t contact_hold;   /* steps of ground contact left (FC_GROUND_CONTACT_HOLD_STEPS) */
 
   /* manual control (MANUAL_CONTROL), normalised -1..1 (throttle 0..1) */
   float stick[4];
@@ -261,6 +266,9 @@ void fc_control_observe(fc_state_t *st, float dt);
 float fc_lqr_axis(const float k[3], float err, float rate_err, float tau_est);
 
 void fc_modes_step(fc_state_t *st, const fc_inputs_t *in, float dt);
+/* One step of touchdown evidence (fc_modes.c's land detector): counts it in landed_steps
+ * and keeps contact_hold, the mixer's ground contact, with its hysteresis. */
+void fc_touchdown_evidence(fc_state_t *st, uint8_t descending, uint8_t evidence);
 void fc_set_mode(fc_state_t *st, fc_mode_t mode);
 /* The mode flies on the position estimate (needs vision). */
 uint8_t fc_mode_needs_position(uint8_t mode);

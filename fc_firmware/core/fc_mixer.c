@@ -79,7 +79,7 @@ static void mix(fc_state_t *st, float t[FC_MOTORS], int8_t lost) {
    * Raising it there turned a low thrust asked into hover thrust on the rotors that push a
    * vehicle tipped on the floor up: a three-rotor touchdown then hopped and slid for 2 s. */
   float base = st->thrust_sp_n * 0.25f;
-  if (st->landed_steps >= FC_GROUND_CONTACT_STEPS && base < -lo) {
+  if (st->contact_hold && base < -lo) {
     float k = base > 0.0f ? base / -lo : 0.0f; /* lo < 0 here */
     for (uint8_t i = 0; i < FC_MOTORS; i++) rp[i] *= k;
     hi *= k;

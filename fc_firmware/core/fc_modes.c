@@ -62,6 +62,7 @@ void fc_arm(fc_state_t *st, uint8_t arm) {
   fc_control_reset(st);
   st->landed = 1;
   st->landed_steps = 0;
+  st->contact_hold = 0;
   st->mode_t_us = st->now_us;
   if (arm) {
     capture_hold(st);
@@ -146,13 +147,28 @@ static void failsafes(fc_state_t *st, const fc_inputs_t *in) {
  * reads the rotors' thrust per kg, on the ground the floor's push too (about 1 g, read
  * upwards in NED: fc_estimator.c): PX4's land detector's ground-contact test, independent of
  * the position estimate. Evidence held FC_GROUND_CONTACT_STEPS is ground contact, and the
- * mixer then stops raising the collective for attitude (fc_mixer.c). Half of hover
+ * mixer then stops raising the collective for attitude (fc_mixer.c) until
+ * FC_GROUND_CONTACT_HOLD_STEPS after the evidence stops (a three-rotor touchdown against a
+ * backpack in veg demo --fault motor=3,at=26 lost it for 2-5 steps a bounce, the collective
+ * rose each time, and the vehicle hopped on the floor for 2.5 s). Disarming still takes
+ * LANDED_STEPS of evidence in a row. Half of hover
  * keeps it from firing in the air on a wrong thrust model: reading 0.9 g there would need
  * the rotors to give 1.8 times the thrust asked for (a mass parameter 40 % high gives 1.4,
  * and at 0.75 of hover this test disarmed such a vehicle in the air: tests/firmware/
  * test_fw_flight.py). A VIO estimate that drifted up after touchdown (veg demo --nav vio --fault
  * motor=3,at=26: 0.6 m while the vehicle slid on the floor) kept the velocity test from
  * ever holding. */
+void fc_touchdown_evidence(fc_state_t *st, uint8_t descending, uint8_t evidence) {
+  st->landed_steps = evidence ? (uint16_t)(st->landed_steps + 1) : 0;
+  if (!descending) {
+    st->contact_hold = 0;
+  } else if (st->landed_steps >= FC_GROUND_CONTACT_STEPS) {
+    st->contact_hold = FC_GROUND_CONTACT_HOLD_STEPS;
+  } else if (st->contact_hold) {
+    st->contact_hold--;
+  }
+}
+
 static void landed_detector(fc_state_t *st) {
   float hover = FC_PARAM(st, MASS_KG) * FC_G;
   uint8_t descending = st->mode == FC_MODE_LAND || st->mode == FC_MODE_MOTOR_LOSS;
@@ -160,7 +176,7 @@ static void landed_detector(fc_state_t *st) {
   uint8_t carried = st->thrust_sp_n < 0.5f * hover && st->est.lift_lp_m_s2 > 0.9f * FC_G;
   uint8_t evidence = descending && (settled || carried) &&
                      FC_ELAPSED(st->now_us, st->mode_t_us) > 1000000u;
-  st->landed_steps = evidence ? (uint16_t)(st->landed_steps + 1) : 0;
+  fc_touchdown_evidence(st, descending, evidence);
   if (st->landed_steps > LANDED_STEPS) {
     st->landed = 1;
     fc_statustext(st, MAV_SEVERITY_INFO, FC_TEXT_LANDED);

@@ -67,17 +67,18 @@ int main(void) {
   /* yaw is whatever three rotors give: not the 0.3 asked */
   CHECK(fabsf(st.torque_out[2] - 0.3f) > 0.1f);
 
-  /* ground contact (touchdown evidence held FC_GROUND_CONTACT_STEPS): a low thrust asked with
+  /* ground contact (touchdown evidence held FC_GROUND_CONTACT_STEPS, and for
+   * FC_GROUND_CONTACT_HOLD_STEPS after it: fc_modes.c): a low thrust asked with
    * a large roll/pitch demand is not raised to make room for the torque; the torque gives way
    * (in the air the collective is raised instead, the demand kept) */
   st.mode = FC_MODE_MOTOR_LOSS;
   st.lost_motor = 3;
-  st.landed_steps = 0;
+  st.contact_hold = 0;
   mixed(0.2f * hover, 0.0f, 0.25f, 0.0f);
   float air_sum = 0;
   for (int i = 0; i < 4; i++) air_sum += st.motor_thrust_n[i];
   CHECK(air_sum > 0.3f * hover); /* raised for the torque */
-  st.landed_steps = FC_GROUND_CONTACT_STEPS;
+  st.contact_hold = FC_GROUND_CONTACT_HOLD_STEPS;
   mixed(0.2f * hover, 0.0f, 0.25f, 0.0f);
   float ground_sum = 0;
   for (int i = 0; i < 4; i++) {
@@ -93,7 +94,7 @@ int main(void) {
   for (int i = 0; i < 4; i++) ground_sum += st.motor_thrust_n[i];
   CHECK_NEAR(ground_sum, 0.1f * hover, 1e-3);
   CHECK(st.torque_out[0] > 0.0f && st.torque_out[0] < 0.4f);
-  st.landed_steps = 0;
+  st.contact_hold = 0;
 
   /* idle when armed with no thrust asked */
   st.mode = FC_MODE_HOLD;
