@@ -27,9 +27,13 @@ import pybullet as pb
 from companion.mission.schema import CLASSES
 from sitl import frames
 from sitl.worlds import make_world
-from sitl.worlds.build import build_world
+from sitl.worlds.build import CLOTH_VERSION, build_world
 
 WORLDS = ("maze", "field", "hall")
+#: what the images look like, written beside a finished set: a set rendered before the
+#: worlds' looks changed (v2: people in textured clothes) is rendered again, not reused
+RENDER_VERSION = f"v2-cloth{CLOTH_VERSION}"
+STAMP_FILE = "render_version.txt"
 #: camera distance ranges to an object (m): a car is seen from further away than a phone
 DISTANCE_M = {"person": (1.5, 9.0), "car": (3.0, 14.0), "backpack": (1.0, 5.0),
               "cell phone": (0.6, 2.5)}
@@ -169,4 +173,24 @@ def write_dataset(out: Path, world_seeds: range, seed: int,
                 (out / "labels" / f"{stem}.txt").write_text("\n".join(lines) + ("\n" if lines
                                                                                else ""))
                 n += 1
+    (out / STAMP_FILE).write_text(RENDER_VERSION + "\n")
     return n
+
+
+def ensure_dataset(out: Path, world_seeds: range, seed: int,
+                   cfg: RenderConfig = RenderConfig()) -> Path:
+    """``out`` holding a finished set of the current RENDER_VERSION: rendered (write_dataset)
+    unless one is there; a set from another version, or one whose rendering was cut short
+    (no stamp), is removed first."""
+    import shutil
+
+    out = Path(out)
+    stamp = out / STAMP_FILE
+    if stamp.is_file() and stamp.read_text().strip() == RENDER_VERSION:
+        return out
+    if out.exists():
+        shutil.rmtree(out)
+    print(f"rendering {out} (world seeds {world_seeds.start}-{world_seeds.stop - 1}, "
+          f"images {RENDER_VERSION})", flush=True)
+    write_dataset(out, world_seeds, seed, cfg)
+    return out

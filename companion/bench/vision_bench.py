@@ -4,13 +4,13 @@ Detectors, in the same run and on the same images: Veg's own (companion/vision/m
 trained on SITL renders by companion/vision/train_detector.py), Yolo-Fastest 1.1 and 1.1-xl
 (Darknet, COCO-trained; from the shared evaluation data) and OpenCV's HOG people detector.
 Data sets: the held-out rendered set (sitl.detection_data, world seeds 1000-1004, never in
-training; rendered on first use into build/detector_data/heldout) and the real coco128
-images with labels (``--coco DIR``, default the shared data). Per detector and set: AP@0.5
-per class (VOC all-point), mAP over the classes present, precision and recall at the
-operating threshold 0.25, and per frame on one core at 320 x 320: latency (median, mean),
-FPS and CPU time. Faces (``--faces DIR``, the ORL layout): companion.vision.facedb.evaluate
-on the still images, then the in-flight path on SITL renders of those faces on a person at
-1.5, 2.5 and 4 m (companion.vision.sitl_faces).
+training; rendered on first use into build/detector_data/heldout, and again when the worlds'
+looks change) and the real coco128 images with labels (``--coco DIR``, default the shared
+data). Per detector and set: AP@0.5 per class (VOC all-point), mAP over the classes
+present, precision and recall at the operating threshold 0.25, and per frame on one core at
+320 x 320: latency (median, mean), FPS and CPU time. Faces (``--faces DIR``, the ORL
+layout): companion.vision.facedb.evaluate on the still images, then the in-flight path on
+SITL renders of those faces on a person at 1.5, 2.5 and 4 m (companion.vision.sitl_faces).
 A data set or model that is absent is said so and skipped; nothing is downloaded.
 Targets (issue 9): >= 15 FPS, mAP >= 0.9 on the held-out set and above Yolo-Fastest
 1.1-xl there; faces >= 96 % accuracy with <= 2 % false positives, <= 10 ms per face.
@@ -62,13 +62,9 @@ def _heldout(quick: bool) -> Path:
     """The held-out rendered set (quick: its first world seed only), rendered once."""
     out = HELDOUT_DIR.with_name(HELDOUT_DIR.name + "_quick") if quick else HELDOUT_DIR
     seeds = HELDOUT_SEEDS[:1] if quick else HELDOUT_SEEDS
-    if not (out / "images").is_dir():
-        from sitl.detection_data import write_dataset
+    from sitl.detection_data import ensure_dataset
 
-        print(f"rendering the held-out set (world seeds {seeds.start}-{seeds.stop - 1}) "
-              f"into {out}", flush=True)
-        write_dataset(out, seeds, seed=2)
-    return out
+    return ensure_dataset(out, seeds, seed=2)
 
 
 def _time_frames(detect, samples) -> dict:

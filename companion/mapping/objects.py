@@ -1,9 +1,10 @@
 """Objects the detector sees, as obstacles for the occupancy grid.
 
-VIO maps what has texture and stands still; a person (the simulator's people are untextured,
-real ones walk) gives it no landmarks, and a navigator on VIO's map alone flies into them
-(``veg bench maze --nav vio``: a person struck in 1-2 trials of 20). The onboard detector
-does see them: the bottom centre of a box is where the object meets the floor
+VIO maps what has texture and stands still; a person in plain clothes, or one who walks,
+gives it no landmarks, and a navigator on VIO's map alone flies into them (``veg bench
+maze --nav vio``: 5 person contacts in 20 trials while the simulator's people were one
+flat colour; 2 since they wear textured clothes, sitl.worlds.build.make_cloth_texture).
+The onboard detector does see them: the bottom centre of a box is where the object meets the floor
 (companion.vision.tracker.ground_position, on the camera pose VIO estimates), and the
 object's footprint is a disc behind that point along the ray (the box's bottom edge is the
 near side of the object). Each sighting is one hit on the disc's cells

@@ -268,18 +268,16 @@ def train(train_dir: Path, out_dir: Path, epochs: int, seed: int, batch: int = 3
 
 
 def main() -> None:
-    """Render the training set (unless ``--data`` has one) and train."""
+    """Render the training set (unless ``--data`` has one of the current look) and train."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=Path, default=Path(__file__).parent / "models")
     ap.add_argument("--data", type=Path, default=Path("build/detector_data/train"))
     ap.add_argument("--epochs", type=int, default=60)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    if not (args.data / "images").is_dir():
-        from sitl.detection_data import write_dataset
+    from sitl.detection_data import ensure_dataset
 
-        print(f"rendering the training set into {args.data}", flush=True)
-        write_dataset(args.data, range(0, 25), seed=1)
+    ensure_dataset(args.data, range(0, 25), seed=1)
     card = train(args.data, args.out, args.epochs, args.seed)
     print(json.dumps({k: card[k] for k in ("parameters", "train_time_s", "size_bytes")}))
 

@@ -69,3 +69,54 @@ def test_textures_have_features():
         cv2.cvtColor(img, cv2.COLOR_BGR2GRAY))
     assert len(corners) > 50
     assert not np.array_equal(img, make_texture(6))
+
+
+def test_clothes_are_seeded_in_their_colour_and_have_corners():
+    import cv2
+
+    from sitl.worlds.build import make_cloth_texture
+
+    red = (0.8, 0.2, 0.2, 1)
+    img = make_cloth_texture(3, red)
+    assert np.array_equal(img, make_cloth_texture(3, red))
+    assert not np.array_equal(img, make_cloth_texture(4, red))
+    # the garment's colour dominates (BGR): the person is still "a red person"
+    b, _, r = np.median(img.reshape(-1, 3), axis=0)
+    assert r > b
+    grey = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+    corners = cv2.goodFeaturesToTrack(grey, 200, 0.01, 5)
+    assert corners is not None and len(corners) > 20
+
+
+def test_a_rendered_person_shows_corners_to_track():
+    """VIO can only map what has corners: a person's pixels in a rendered frame carry some
+    (a flat-coloured cylinder carried none: the map never held people)."""
+    import cv2
+    import pybullet as pb
+
+    from sitl.detection_data import RenderConfig, _look
+    from sitl.worlds.build import build_world
+
+    client = pb.connect(pb.DIRECT)
+    try:
+        world = make_world("maze", 0)
+        bodies: dict[int, int] = {}
+        build_world(world, client, object_bodies=bodies)
+        person = next(k for k, o in enumerate(world.objects) if o.cls == "person")
+        n, e, _ = world.objects[person].center
+        cfg = RenderConfig(width=640, height=480)
+        ids = [b for b, k in bodies.items() if k == person]
+        views = []  # from 1.5 m on each side (walls hide some)
+        for dn, de in ((-1.5, 0), (1.5, 0), (0, -1.5), (0, 1.5)):
+            img, seg, _ = _look(client, (n + dn, e + de, -1.0), (n, e, -1.0), 0.0, cfg, {})
+            mask = np.isin(seg & ((1 << 24) - 1), ids) & (seg >= 0)
+            views.append((int(mask.sum()), img, mask))
+        _, img, mask = max(views, key=lambda v: v[0])
+    finally:
+        pb.disconnect(client)
+    # corners inside the body, not on its outline against the background
+    mask = cv2.erode(mask.astype(np.uint8) * 255, np.ones((9, 9), np.uint8))
+    assert (mask > 0).sum() > 2000, "the person is in view"
+    corners = cv2.goodFeaturesToTrack(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), 500, 0.01, 5,
+                                      mask=mask)
+    assert corners is not None and len(corners) >= 10
