@@ -104,6 +104,19 @@ def test_the_shipped_detector_finds_objects_in_held_out_renders():
     assert OURS.stat().st_size < 5_000_000
 
 
+def test_the_shipped_detector_was_trained_on_the_worlds_as_they_look_now():
+    """A change to how the worlds render (sitl.detection_data.RENDER_VERSION) needs the model
+    retrained: trained on flat-coloured people, it found none at 1.5-2.5 m once they wore
+    textured clothes."""
+    import json
+
+    from sitl.detection_data import RENDER_VERSION
+
+    card = json.loads(OURS.with_suffix(".json").read_text())
+    assert card["render_version"] == RENDER_VERSION, \
+        "retrain: python -m companion.vision.train_detector (the train extra)"
+
+
 def _touch(p: Path) -> Path:
     p.write_bytes(b"")
     return p
