@@ -11,7 +11,8 @@ Per frame (OpenCV throughout):
    ``ransac_px`` pixels. Pure rotation or a static camera fit every essential matrix, so
    when the median flow is below a pixel the check is skipped (nothing to reject with).
 3. Top up to ``max_features`` with Shi-Tomasi corners (``goodFeaturesToTrack``), detected
-   per cell of a grid so that they spread over the image (ORB-SLAM's bucketing idea) and
+   per cell of a grid so that they spread over the image (ORB-SLAM's bucketing idea): each
+   cell that holds fewer tracks than its share of ``max_features`` gets the difference,
    kept ``min_distance_px`` from existing tracks.
 4. A frame is a keyframe when it is the first, when the median parallax since the last
    keyframe exceeds ``kf_parallax_px``, when fewer than ``kf_tracked_ratio`` of the
@@ -94,14 +95,29 @@ class FeatureTracker:
         import cv2
 
         h, w = img.shape
-        mask = np.full((h, w), 255, dtype=np.uint8)
-        for x, y in existing:
-            cv2.circle(mask, (int(x), int(y)), self.cfg.min_distance_px, 0, -1)
         cols, rows = self.cfg.grid
-        per_cell = max(1, int(np.ceil(want / (cols * rows))))
+        # each cell is topped up to its share of max_features, counting the tracks already
+        # in it (VINS-Mono's and ORB-SLAM's even spread): cells that are full get no
+        # detector call, and the new corners go where tracks were lost. Asking every cell
+        # for an equal part of the total missing, in a fixed cell order, called the
+        # detector 12 times a frame and filled the first cells first.
+        share = int(np.ceil(self.cfg.max_features / (cols * rows)))
+        counts = np.zeros((rows, cols), dtype=int)
+        if len(existing):
+            gx = np.clip((existing[:, 0] * cols / w).astype(int), 0, cols - 1)
+            gy = np.clip((existing[:, 1] * rows / h).astype(int), 0, rows - 1)
+            np.add.at(counts, (gy, gx), 1)
+        mask = None
         found = []
         for gy in range(rows):
             for gx in range(cols):
+                need = share - int(counts[gy, gx])
+                if need <= 0:
+                    continue
+                if mask is None:
+                    mask = np.full((h, w), 255, dtype=np.uint8)
+                    for x, y in existing:
+                        cv2.circle(mask, (int(x), int(y)), self.cfg.min_distance_px, 0, -1)
                 x0, x1 = gx * w // cols, (gx + 1) * w // cols
                 y0, y1 = gy * h // rows, (gy + 1) * h // rows
                 # on the cell and a margin only: the corner response of the whole image for
@@ -114,7 +130,7 @@ class FeatureTracker:
                 cell_mask = np.zeros((py1 - py0, px1 - px0), dtype=np.uint8)
                 cell_mask[y0 - py0:y1 - py0, x0 - px0:x1 - px0] = mask[y0:y1, x0:x1]
                 pts = cv2.goodFeaturesToTrack(np.ascontiguousarray(img[py0:py1, px0:px1]),
-                                              per_cell, self.cfg.quality,
+                                              need, self.cfg.quality,
                                               self.cfg.min_distance_px, mask=cell_mask)
                 if pts is not None:
                     found.append(pts.reshape(-1, 2) + np.array([px0, py0], dtype=np.float32))
