@@ -150,7 +150,7 @@ static void failsafes(fc_state_t *st, const fc_inputs_t *in) {
  * mixer then stops raising the collective for attitude (fc_mixer.c) until
  * FC_GROUND_CONTACT_HOLD_STEPS after the evidence stops (a three-rotor touchdown against a
  * backpack in veg demo --fault motor=3,at=26 lost it for 2-5 steps a bounce, the collective
- * rose each time, and the vehicle hopped on the floor for 2.5 s). Disarming still takes
+ * rose each time, and the vehicle hopped on the floor for 2.7 s). Disarming still takes
  * LANDED_STEPS of evidence in a row. Half of hover
  * keeps it from firing in the air on a wrong thrust model: reading 0.9 g there would need
  * the rotors to give 1.8 times the thrust asked for (a mass parameter 40 % high gives 1.4,

@@ -23,26 +23,39 @@ CLOTH_VERSION = 2  # in the cached clothing textures' names: bump it when make_c
 # changes
 
 
+def _value_noise(rng: np.random.Generator, size: int, octaves) -> np.ndarray:
+    """Smooth noise: random grids of (cells, weight) upsampled bicubically and summed."""
+    img = np.zeros((size, size), dtype=np.float32)
+    for cells, weight in octaves:
+        small = rng.random((cells, cells)).astype(np.float32)
+        img += weight * cv2.resize(small, (size, size), interpolation=cv2.INTER_CUBIC)
+    return img
+
+
+def _marks(out: np.ndarray, rng: np.random.Generator, count: int, size_px: tuple[int, int]
+           ) -> None:
+    """Draw ``count`` filled squares and discs of random colour and size (corners to track)."""
+    size = out.shape[0]
+    for _ in range(count):
+        x, y = (int(v) for v in rng.integers(0, size, 2))
+        r = int(rng.integers(*size_px))
+        color = tuple(int(v) for v in rng.integers(0, 255, 3))
+        if rng.random() < 0.5:
+            cv2.rectangle(out, (x, y), (x + r, y + r), color, -1)
+        else:
+            cv2.circle(out, (x, y), r // 2, color, -1)
+
+
 def make_texture(seed: int, size: int = 512, kind: str = "wall") -> np.ndarray:
     """A seeded RGB texture rich in corners: value noise at several scales, stripes, blobs."""
     rng = np.random.default_rng(seed)
-    img = np.zeros((size, size), dtype=np.float32)
-    for octave, weight in ((16, 0.45), (64, 0.35), (256, 0.2)):
-        small = rng.random((octave, octave)).astype(np.float32)
-        img += weight * cv2.resize(small, (size, size), interpolation=cv2.INTER_CUBIC)
+    img = _value_noise(rng, size, ((16, 0.45), (64, 0.35), (256, 0.2)))
     img = (img - img.min()) / max(float(np.ptp(img)), 1e-6)
     out = (img * 180 + 40).astype(np.uint8)
     out = cv2.cvtColor(out, cv2.COLOR_GRAY2BGR)
     tint = rng.uniform(0.6, 1.0, 3) if kind == "wall" else np.array([0.55, 0.65, 0.5])
     out = (out * tint).astype(np.uint8)
-    for _ in range(120 if kind == "wall" else 60):  # high-contrast marks: corners to track
-        x, y = rng.integers(0, size, 2)
-        r = int(rng.integers(6, 28))
-        color = tuple(int(v) for v in rng.integers(0, 255, 3))
-        if rng.random() < 0.5:
-            cv2.rectangle(out, (int(x), int(y)), (int(x) + r, int(y) + r), color, -1)
-        else:
-            cv2.circle(out, (int(x), int(y)), r // 2, color, -1)
+    _marks(out, rng, 120 if kind == "wall" else 60, (6, 28))
     return out
 
 
@@ -54,10 +67,7 @@ def make_cloth_texture(seed: int, rgb, size: int = 256) -> np.ndarray:
     those the detector's footprints (companion.mapping.objects) are the only map."""
     rng = np.random.default_rng(seed)
     base = np.asarray(rgb[:3], dtype=np.float32)[::-1] * 255
-    img = np.zeros((size, size), dtype=np.float32)
-    for octave, weight in ((4, 0.6), (16, 0.4)):
-        small = rng.random((octave, octave)).astype(np.float32)
-        img += weight * cv2.resize(small, (size, size), interpolation=cv2.INTER_CUBIC)
+    img = _value_noise(rng, size, ((4, 0.6), (16, 0.4)))
     shade = 0.75 + 0.35 * (img - img.min()) / max(float(np.ptp(img)), 1e-6)
     out = np.clip(base[None, None, :] * shade[..., None], 0, 255).astype(np.uint8)
     style = int(rng.integers(3))
@@ -70,14 +80,7 @@ def make_cloth_texture(seed: int, rgb, size: int = 256) -> np.ndarray:
     if style in (0, 1):  # (and stripes)
         for y in range(0, size, period):
             cv2.rectangle(out, (0, y), (size, y + line), accent, -1)
-    for _ in range(25):
-        x, y = (int(v) for v in rng.integers(0, size, 2))
-        r = int(rng.integers(4, 16))
-        color = tuple(int(v) for v in rng.integers(0, 255, 3))
-        if rng.random() < 0.5:
-            cv2.rectangle(out, (x, y), (x + r, y + r), color, -1)
-        else:
-            cv2.circle(out, (x, y), r // 2, color, -1)
+    _marks(out, rng, 25, (4, 16))
     return out
 
 
