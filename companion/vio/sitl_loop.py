@@ -4,8 +4,8 @@ simulator's camera, in lockstep. Used by companion.vio.closed_loop (``veg bench 
 
 Status (this 2-core VM, 320 x 240; figures and commits in the README, "veg demo" and
 "Mapping and planning"): ``veg bench maze --nav vio`` 15/20 mazes to the goal with no contact;
-``veg demo --nav vio`` flies the maze survey on seeds 0-2 (commit 9323388; not yet
-measured beyond); the hall and the field do not reliably finish. The map
+``veg demo --nav vio`` flies the maze survey on seeds 0-4 (commit 9323388; seed 5 strikes
+a wall); the hall and the field do not reliably finish. The map
 needs two hits per wall (``OccupancyGrid(occupied_logodds=1.2)``) and takes only landmarks
 seen in 3 keyframes whose depth their views fix (companion.vio.estimator MAP_MIN_OBS,
 MAP_DEPTH_SIGMA_M; the others' rays are free space), else a stray VIO point closes a
