@@ -247,9 +247,8 @@ def test_demo_on_mocap_flies_every_step(tmp_path):
 @pytest.mark.timeout(600)  # ~45 s of wall time here; VIO runs at every camera frame
 def test_demo_flies_on_vio_by_default_and_a_ground_station_hears_it(tmp_path):
     """`veg demo` (VIO, no ground truth in the loop): whether a mission succeeds on VIO is a
-    benchmark's question (README: seed 0 flew every step until f92406f and now grazes a
-    person the map does not hold, on the sign of a 0.1 m VIO error; most other seeds fail);
-    here the run must complete, say its stage, be heard on the GCS port, and report VIO's
+    benchmark's question (README: at 9323388 seeds 0-4 fly every step and seed 5 strikes a
+    wall; at f92406f seed 0 grazed a person the map did not hold); here the run must complete, say its stage, be heard on the GCS port, and report VIO's
     error against the truth in the summary and in a report that loads in a browser."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as gcs:
         gcs.bind(("127.0.0.1", 0))
