@@ -248,8 +248,9 @@ def test_demo_on_mocap_flies_every_step(tmp_path):
 def test_demo_flies_on_vio_by_default_and_a_ground_station_hears_it(tmp_path):
     """`veg demo` (VIO, no ground truth in the loop): whether a mission succeeds on VIO is a
     benchmark's question (README: at 9323388 seeds 0-4 fly every step and seed 5 strikes a
-    wall; at f92406f seed 0 grazed a person the map did not hold); here the run must complete, say its stage, be heard on the GCS port, and report VIO's
-    error against the truth in the summary and in a report that loads in a browser."""
+    wall; at f92406f seed 0 grazed a person the map did not hold); here the run must
+    complete, say its stage, be heard on the GCS port, and report VIO's error against the
+    truth in the summary and in a report that loads in a browser."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as gcs:
         gcs.bind(("127.0.0.1", 0))
         gcs.settimeout(30)
