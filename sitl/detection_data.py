@@ -177,6 +177,12 @@ def write_dataset(out: Path, world_seeds: range, seed: int,
     return n
 
 
+def rendered_version(out: Path) -> str | None:
+    """The RENDER_VERSION a finished set in ``out`` was rendered with (None: no stamp)."""
+    stamp = Path(out) / STAMP_FILE
+    return stamp.read_text().strip() if stamp.is_file() else None
+
+
 def ensure_dataset(out: Path, world_seeds: range, seed: int,
                    cfg: RenderConfig = RenderConfig()) -> Path:
     """``out`` holding a finished set of the current RENDER_VERSION: rendered (write_dataset)
@@ -185,8 +191,7 @@ def ensure_dataset(out: Path, world_seeds: range, seed: int,
     import shutil
 
     out = Path(out)
-    stamp = out / STAMP_FILE
-    if stamp.is_file() and stamp.read_text().strip() == RENDER_VERSION:
+    if rendered_version(out) == RENDER_VERSION:
         return out
     if out.exists():
         shutil.rmtree(out)

@@ -198,18 +198,12 @@ class Exported:
         return Decode(net)
 
 
-def _render_version(data_dir: Path) -> str:
-    """The look (sitl.detection_data.RENDER_VERSION) the set was rendered with."""
-    from sitl.detection_data import STAMP_FILE
-
-    stamp = Path(data_dir) / STAMP_FILE
-    return stamp.read_text().strip() if stamp.is_file() else "unknown (no stamp)"
-
-
 def train(train_dir: Path, out_dir: Path, epochs: int, seed: int, batch: int = 32,
           lr: float = 3e-3) -> dict:
     """Train, export and write the data card; returns the card."""
     import torch
+
+    from sitl.detection_data import rendered_version
 
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -264,7 +258,7 @@ def train(train_dir: Path, out_dir: Path, epochs: int, seed: int, batch: int = 3
         "training_data": f"{len(data)} images rendered by sitl.detection_data from the maze, "
                          "field and hall worlds, world seeds 0-24 (the held-out benchmark set "
                          "uses 1000+); labels from the renderer's segmentation mask",
-        "render_version": _render_version(train_dir),
+        "render_version": rendered_version(train_dir) or "unknown (no stamp)",
         "not_trained_on": "any real image (COCO, ORL or other): expect little transfer to "
                           "real photographs; veg bench vision measures it on coco128",
         "epochs": epochs, "batch": batch, "optimiser": f"AdamW, one-cycle lr {lr}",

@@ -93,15 +93,18 @@ def test_top_up_goes_to_the_cells_that_lost_their_tracks(texture):
     that lost its tracks gets its share back."""
     tr = FeatureTracker(_calib())
     img = _view(texture, np.eye(3), np.zeros(3))
+
+    def cell_of(px):  # index of the 4 x 3 grid cell, row-major
+        return np.clip((px[:, 0] * 4 // W).astype(int), 0, 3) + \
+            4 * np.clip((px[:, 1] * 3 // H).astype(int), 0, 2)
+
     existing = tr._detect(img, np.zeros((0, 2), np.float32), tr.cfg.max_features)
-    cell = np.clip((existing[:, 0] * 4 // W).astype(int), 0, 3) + \
-        4 * np.clip((existing[:, 1] * 3 // H).astype(int), 0, 2)
+    cell = cell_of(existing)
     share = int(np.ceil(tr.cfg.max_features / 12))
     assert np.all(np.bincount(cell, minlength=12) <= share)
     kept = existing[cell != 5]  # cell (col 1, row 1) lost its tracks
     new = tr._detect(img, kept, tr.cfg.max_features - len(kept))
-    new_cell = np.clip((new[:, 0] * 4 // W).astype(int), 0, 3) + \
-        4 * np.clip((new[:, 1] * 3 // H).astype(int), 0, 2)
+    new_cell = cell_of(new)
     full = [c for c in range(12) if c != 5 and (cell == c).sum() >= share]
     assert len(full) >= 6
     assert (new_cell == 5).sum() >= share // 2
