@@ -63,7 +63,9 @@ class VioConfig:
     accel_bias_walk: float = 1e-3  # m/s^3/sqrt(Hz)
     pixel_sigma: float = 2.0  # KLT + rendering noise; 1 px made the 640 px runs diverge
     lag_s: float = 3.0
-    extra_iterations: int = 1
+    extra_iterations: int = 0  # more iSAM2 updates per keyframe (one Gauss-Newton step
+    # each): 1 cost 3-6 ms a frame and gained nothing on recorded maze and hall flights
+    # (ATE 0.031 / 0.070 / 0.116 m with it, 0.031 / 0.060 / 0.115 without)
     smoother: str = "incremental"  # IncrementalFixedLagSmoother (iSAM2) or "batch"
     # (BatchFixedLagSmoother: Levenberg-Marquardt over the whole window each keyframe, 2x
     # the time per frame; module notes)
@@ -433,7 +435,22 @@ class VioBackend:
         (``_Camera``)."""
         c = self.cfg
         views = [cams[kk] for kk, _ in obs]
-        meas = gtsam.Point2Vector([gtsam.Point2(*pp) for _, pp in obs])
+        px = np.array([pp for _, pp in obs])
+        # The observed bearings first: a triangulated point that passes the reprojection
+        # test below sees each ray within max_reproj_px / f of its bearing, so bearings
+        # closer than min_ray_angle_deg less twice that cannot pass the baseline test. Most
+        # failures are those (recorded 1 m/s maze flight: 1,800 of 2,160 calls, and no
+        # success), and the check costs a tenth of gtsam's triangulation.
+        bearing = np.column_stack([(px[:, 0] - self.calib.cx) / self.calib.fx,
+                                   (px[:, 1] - self.calib.cy) / self.calib.fy,
+                                   np.ones(len(px))])
+        bearing = np.einsum("nij,nj->ni", np.array([v.rot for v in views]), bearing)
+        bearing /= np.linalg.norm(bearing, axis=1, keepdims=True)
+        slack_deg = 2.0 * math.degrees(c.max_reproj_px / min(self.calib.fx, self.calib.fy))
+        if math.degrees(math.acos(float(np.clip((bearing @ bearing.T).min(), -1.0, 1.0)))) \
+                < c.min_ray_angle_deg - slack_deg:
+            return None
+        meas = gtsam.Point2Vector([gtsam.Point2(*pp) for pp in px])
         try:
             pt = gtsam.triangulatePoint3(gtsam.Pose3Vector([v.pose for v in views]), self.K,
                                          meas, 1e-9, True)
@@ -452,8 +469,7 @@ class VioBackend:
         if not np.all((pc[:, 2] > c.min_depth_m) & (pc[:, 2] < c.max_depth_m)):
             return None
         uv = self._pixels(pc)
-        if np.any(np.linalg.norm(uv - np.array([pp for _, pp in obs]), axis=1)
-                  > c.max_reproj_px):
+        if np.any(np.linalg.norm(uv - px, axis=1) > c.max_reproj_px):
             return None
         return pt
 

@@ -49,8 +49,10 @@ MAP_FREE_SIGMAS = 2.0  # the others' rays are free space up to this many sigmas 
 MAP_FREE_MIN_M = 0.3  # (when that leaves this much of the ray)
 DB_MIN_OBS = 3  # landmarks seen in this many keyframes go to the relocalisation database
 SUSPECT_AFTER_OK_S = 3.0  # an estimate stays suspect this long after tracking is ok again
-QUERY_PERIOD_S = 0.3  # at most one database query this often (a query costs ~40 ms at
-# 640 x 480; querying every keyframe of a long degraded stretch added 19 ms to every frame)
+QUERY_PERIOD_S = 0.6  # at most one database query this often (a query costs ~35 ms at
+# 640 x 480; querying every keyframe of a long degraded stretch added 19 ms to every frame,
+# every 0.3 s 2 ms more than every 0.6 s, with the same relocalisations and ATE on recorded
+# maze and hall flights)
 RELOC_RESET_M = 1.0  # a pose found this far from the estimate resets it (nearer: fused)
 RESET_MIN_INLIERS = 30  # ... if this many points support it and the next query agrees
 CONFIRM_M = 0.3  # (its jump within this of the first's, plus CONFIRM_DRIFT_M_S for the

@@ -45,7 +45,8 @@ class TrackerConfig:
     grid: tuple[int, int] = (4, 3)  # columns, rows of detection cells
     min_distance_px: int = 15
     quality: float = 0.01  # Shi-Tomasi quality level
-    klt_window: int = 21
+    klt_window: int = 15  # OpenVINS's TrackKLT size; 21 (OpenCV's default) cost 4 ms a
+    # frame more on one core with the same accuracy on recorded maze and hall flights
     klt_levels: int = 3
     fb_max_px: float = 1.0
     ransac_px: float = 1.0
