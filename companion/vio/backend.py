@@ -62,7 +62,9 @@ class VioConfig:
     gyro_bias_walk: float = 1e-4  # rad/s^2/sqrt(Hz)
     accel_bias_walk: float = 1e-3  # m/s^3/sqrt(Hz)
     pixel_sigma: float = 2.0  # KLT + rendering noise; 1 px made the 640 px runs diverge
-    lag_s: float = 3.0
+    lag_s: float = 2.5  # the window [s]: 3.0 cost 7 % more time a frame on the recorded
+    # 1 m/s maze, and its ATE was no better there or on the 0.5 m/s maze and the hall (SE3
+    # 0.024 / 0.035 / 0.078 m, 0.025 / 0.031 / 0.062 with 2.5; 2.0: 0.027 / 0.033 / 0.059)
     extra_iterations: int = 0  # more iSAM2 updates per keyframe (one Gauss-Newton step
     # each): 1 cost 3-6 ms a frame and gained nothing on recorded maze and hall flights
     # (ATE 0.031 / 0.070 / 0.116 m with it, 0.031 / 0.060 / 0.115 without)
