@@ -16,7 +16,9 @@ recording, the same front end (companion.vio.frontend) feeds
 Metrics (companion.vio.metrics, evo): ATE RMSE after SE3 alignment (no scale fitting) and
 after Sim3, unaligned error (what the FC gets), RPE over 1 m of path, scale error, VIO
 resets, relocalisations (places recognised in the keyframe database, companion.vio.
-relocalisation), VO tracking losses; per-frame latency (front + back end + relocalisation)
+relocalisation), VO tracking losses; per-frame latency, mean and 95th percentile (front +
+back end + relocalisation: how long after its image reaches VIO a pose comes out; issue
+6's pose latency <= 50 ms)
 and process CPU time per frame on one core of this machine (OpenCV's threads off, the
 process pinned to one CPU), and what that is as a share of the core at 10 Hz. VIO is
 scored on body poses, the baseline on camera poses (its own frame). The
@@ -240,8 +242,8 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
         f"veg bench vio: survey flights recorded in SITL, {w}x{h} @ {CAMERA_HZ:.0f} Hz + "
         f"100 Hz IMU (first {FLIGHT_S:.0f} s); VIO vs vision-only VO on the same front end",
         ["scenario", "path", "VIO ATE SE3 / max", "VIO Sim3 / scale err", "VIO RPE 1 m",
-         "VO Sim3", "VO RPE 1 m", "resets / relocs / VO losses", "ms/frame VIO (VO)",
-         "core @10 Hz"], rows)
+         "VO Sim3", "VO RPE 1 m", "resets / relocs / VO losses",
+         "ms/frame VIO mean, p95 (VO mean)", "core @10 Hz"], rows)
     _blackout_table(scenarios, metrics)
     print_table("paper (ORB-SLAM3 mono-inertial on a Pi 4; Tables 5 and 10)",
                 ["metric", "paper", "Veg (this machine)"],
@@ -363,7 +365,8 @@ def _row(scn: Scenario, m: dict[str, float]) -> list[str]:
             f"{m['vo_rpe_trans_rmse_m']:.3f} m",
             f"{m['vio_resets']:.0f} / {m['vio_relocalisations']:.0f} / "
             f"{m['vo_tracking_losses']:.0f}",
-            f"{m['vio_frame_ms_mean']:.0f} ({m['vo_frame_ms_mean']:.0f})",
+            f"{m['vio_frame_ms_mean']:.0f}, {m['vio_frame_ms_p95']:.0f} "
+            f"({m['vo_frame_ms_mean']:.0f})",
             f"{m['vio_core_pct_at_10hz']:.0f} %"]
 
 
