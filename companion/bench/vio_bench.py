@@ -17,15 +17,16 @@ Metrics (companion.vio.metrics, evo): ATE RMSE after SE3 alignment (no scale fit
 after Sim3, unaligned error (what the FC gets), RPE over 1 m of path, scale error, VIO
 resets, relocalisations (places recognised in the keyframe database, companion.vio.
 relocalisation), VO tracking losses; per-frame latency, mean and 95th percentile (front +
-back end + relocalisation: how long after its image reaches VIO a pose comes out; issue
-6's pose latency <= 50 ms)
-and process CPU time per frame on one core of this machine (OpenCV's threads off, the
-process pinned to one CPU), and what that is as a share of the core at 10 Hz. VIO is
-scored on body poses, the baseline on camera poses (its own frame). The
-scenarios marked ``blackout`` are run again with the camera black for 3 s (``BLACKOUT_S``),
-with relocalisation and without, on the same recording: what relocalisation does after a
-tracking loss. The paper's Pi 4 figures (ORB-SLAM3 at 10 Hz, 25-30 % CPU, 220 MB; Tables 5
-and 10) are printed beside, not compared as if the machines were the same.
+back end: how long after its image reaches VIO a pose comes out; issue 6's pose latency
+<= 50 ms), all the work per frame (that and the keyframe database's, which runs once the
+pose has gone: ``VioEstimator.idle``) and process CPU time per frame on one core of this
+machine (OpenCV's threads off, the process pinned to one CPU), and what that is as a share
+of the core at 10 Hz. VIO is scored on body poses, the baseline on camera poses (its own
+frame). The scenarios marked ``blackout`` are run again with the camera black for 3 s
+(``BLACKOUT_S``), with relocalisation and without, on the same recording: what
+relocalisation does after a tracking loss. The paper's Pi 4 figures (ORB-SLAM3 at 10 Hz,
+25-30 % CPU, 220 MB; Tables 5 and 10) are printed beside, not compared as if the machines
+were the same.
 
 Then the closed loop (issue 6 item 7, companion.vio.closed_loop): VIO instead of mocap, in
 the hall, the FC hovers 60 s (20 s with ``--quick``), holds its point with the lens covered
@@ -188,6 +189,7 @@ def _score(scn: Scenario, w: int, h: int, seed: int) -> tuple[dict[str, float], 
          "vio_tracking_losses": lost, "vio_relocalisations": r.relocalisations,
          "vio_reloc_ms_per_frame": r.reloc_ms / max(len(a["frames"]), 1),
          "vio_frame_ms_mean": r.frame_latency_ms_mean, "vio_frame_ms_p95": r.frame_latency_ms_p95,
+         "vio_frame_work_ms_mean": r.frame_work_ms_mean,
          "vio_cpu_ms_per_frame": vio_cpu_ms,
          "vio_core_pct_at_10hz": vio_cpu_ms * CAMERA_HZ / 10.0,
          "vo_frame_ms_mean": vo_ms, "vo_cpu_ms_per_frame": vo_cpu_ms,
@@ -236,19 +238,21 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
             metrics.update(loops[prefix].as_dict(prefix))
     loop = loops["loop_"]
     for key in ("vio_ate_se3_rmse_m", "vio_ate_sim3_rmse_m", "vo_ate_sim3_rmse_m",
-                "vio_frame_ms_mean", "vio_rpe_trans_rmse_m", "vo_rpe_trans_rmse_m"):
+                "vio_frame_ms_mean", "vio_frame_work_ms_mean", "vio_rpe_trans_rmse_m",
+                "vo_rpe_trans_rmse_m"):
         metrics[f"mean_{key}"] = float(np.mean([metrics[f"{s.name}_{key}"] for s in scenarios]))
     print_table(
         f"veg bench vio: survey flights recorded in SITL, {w}x{h} @ {CAMERA_HZ:.0f} Hz + "
         f"100 Hz IMU (first {FLIGHT_S:.0f} s); VIO vs vision-only VO on the same front end",
         ["scenario", "path", "VIO ATE SE3 / max", "VIO Sim3 / scale err", "VIO RPE 1 m",
          "VO Sim3", "VO RPE 1 m", "resets / relocs / VO losses",
-         "ms/frame VIO mean, p95 (VO mean)", "core @10 Hz"], rows)
+         "ms/frame VIO: pose mean, p95 / all work (VO)", "core @10 Hz"], rows)
     _blackout_table(scenarios, metrics)
     print_table("paper (ORB-SLAM3 mono-inertial on a Pi 4; Tables 5 and 10)",
                 ["metric", "paper", "Veg (this machine)"],
-                [["rate", PAPER["rate"], f"{1000.0 / metrics['mean_vio_frame_ms_mean']:.1f} Hz "
-                                         "could be kept up (mean over scenarios)"],
+                [["rate", PAPER["rate"],
+                  f"{1000.0 / metrics['mean_vio_frame_work_ms_mean']:.1f} Hz could be kept "
+                  "up (mean over scenarios)"],
                  ["CPU", PAPER["cpu"], ", ".join(
                      f"{s.name} {metrics[f'{s.name}_vio_core_pct_at_10hz']:.0f} %"
                      for s in scenarios) + " of one core here"],
@@ -365,8 +369,8 @@ def _row(scn: Scenario, m: dict[str, float]) -> list[str]:
             f"{m['vo_rpe_trans_rmse_m']:.3f} m",
             f"{m['vio_resets']:.0f} / {m['vio_relocalisations']:.0f} / "
             f"{m['vo_tracking_losses']:.0f}",
-            f"{m['vio_frame_ms_mean']:.0f}, {m['vio_frame_ms_p95']:.0f} "
-            f"({m['vo_frame_ms_mean']:.0f})",
+            f"{m['vio_frame_ms_mean']:.0f}, {m['vio_frame_ms_p95']:.0f} / "
+            f"{m['vio_frame_work_ms_mean']:.0f} ({m['vo_frame_ms_mean']:.0f})",
             f"{m['vio_core_pct_at_10hz']:.0f} %"]
 
 

@@ -528,10 +528,16 @@ class VioBackend:
         self._bias = self.estimate.atConstantBias(B(k))
         self._pim.resetIntegrationAndSetBias(self._bias)
 
-    def _replace_state(self, tf: TrackedFrame) -> VioState:
-        if self.states and self.states[-1].t_s == tf.t_s:
+    def _replace_state(self, tf: TrackedFrame, sent: bool = False) -> VioState:
+        """The state for ``tf`` after a change to the estimate. ``sent``: the one emitted
+        for it has gone out already and stays the record (``states``: what was sent); the
+        next frame's state carries the change."""
+        if not sent and self.states and self.states[-1].t_s == tf.t_s:
             self.states.pop()
-        return self._emit(tf, True)
+        s = self._emit(tf, True)
+        if sent:
+            self.states.pop()
+        return s
 
     def _reset(self, t_s: float) -> None:
         """Start a new estimator from the last good state (a new reset_counter)."""
@@ -541,14 +547,14 @@ class VioBackend:
 
     def relocalise(self, tf: TrackedFrame, r_world_body: np.ndarray, pos_ned_m: np.ndarray,
                    seeds=(), pose_sigma: tuple[float, float] = (0.05, 0.3),
-                   seed_sigma_m: float = 0.1) -> VioState:
+                   seed_sigma_m: float = 0.1, sent: bool = False) -> VioState:
         """Start a new estimator at a pose found by relocalisation (a new reset_counter),
         for the keyframe ``tf`` just added; ``seeds`` (track id, pixel, world point) are map
         points seen again: they become landmarks at once, with a prior of ``seed_sigma_m``
         at their stored position, so the new window starts anchored to the old map.
         ``pose_sigma``: rotation [rad], position [m] of the pose prior (loose: a PnP pose
         from distant points is off by decimetres; the seeds refine it). Returns the state
-        that replaces the one emitted for ``tf``."""
+        that replaces the one emitted for ``tf`` (``sent``: see ``_replace_state``)."""
         pose = gtsam.Pose3(gtsam.Rot3(np.asarray(r_world_body, float)),
                            np.asarray(pos_ned_m, float))
         # the velocity is the IMU's (relocalisation gives none), loosely held: the IMU that
@@ -561,19 +567,20 @@ class VioBackend:
         self._update(g, v, stamps)
         self._take_estimate()
         self._reset_t = -np.inf  # found, not lost
-        return self._replace_state(tf)
+        return self._replace_state(tf, sent)
 
-    def attach_map(self, tf: TrackedFrame, seeds, seed_sigma_m: float = 0.1) -> VioState:
+    def attach_map(self, tf: TrackedFrame, seeds, seed_sigma_m: float = 0.1,
+                   sent: bool = False) -> VioState:
         """Map points seen again in the keyframe ``tf`` just added, as landmarks
         (:meth:`_seed`). The smoother weighs them against the IMU: the estimate moves back
         onto the map as far as they support it (no reset). Returns the state that replaces
-        the one emitted for ``tf``."""
+        the one emitted for ``tf`` (``sent``: see ``_replace_state``)."""
         g, v, stamps = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
         self._seed(g, v, stamps, tf.t_s, seeds, seed_sigma_m)
         if stamps:
             self._update(g, v, stamps)
             self._take_estimate()
-        return self._replace_state(tf)
+        return self._replace_state(tf, sent)
 
     def landmarks(self, ids=None, min_obs: int = 1) -> np.ndarray:
         """(k, 3) world positions of the estimated landmarks (those of ``ids`` if given,

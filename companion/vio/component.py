@@ -85,6 +85,7 @@ class InlineVio:
         out = self._est.frame(frame)
         if out is not None:
             self._done.append(out)
+        self._est.idle()
         return True
 
     def poll(self) -> list[VioOutput]:
@@ -109,6 +110,7 @@ def _worker_main(conn, calib_dict: dict, origin_ned, origin_yaw_rad: float) -> N
         for t_s, gyro, accel in imu:
             est.add_imu(t_s, gyro, accel)
         conn.send(est.frame(frame) if frame is not None else None)
+        est.idle()  # the keyframe database, once the pose has gone
 
 
 class WorkerVio(OneJobWorker):

@@ -24,6 +24,11 @@ query agreeing, does the back end restart at the pose found, with a new reset_co
 the matched map points as landmarks. (The FC takes a reset's position whole and shifts its
 setpoints by the jump so that the vehicle does not move, DESIGN.md section 4; the executor's
 next target, in map coordinates, then puts it right.)
+
+The database work of a keyframe (insert, or query) runs after its pose has gone out
+(``idle``, between frames): a query takes ~35 ms, and on the frame's path it made the
+95th percentile of the pose latency 61 ms on the recorded 1 m/s maze flight (40 ms after).
+A place found is reported with the next frame, whose state carries it.
 """
 
 from __future__ import annotations
@@ -134,6 +139,9 @@ class VioEstimator:
         # confirmation: when, and the jump
         self._last_query_s = -np.inf
         self.reloc_ms = 0.0  # total time in database queries and inserts
+        self._pending: tuple | None = None  # (frame, image, state): a keyframe's database
+        # work, left for idle()
+        self._event: RelocEvent | None = None  # a place found, for the next output
 
     @property
     def relocalisations(self) -> int:
@@ -147,23 +155,27 @@ class VioEstimator:
 
     def add_imu(self, t_s: float, gyro, accel) -> None:
         """One IMU sample (FC time)."""
+        self.idle()  # the last keyframe's database work acts on the state at its frame
         self.backend.add_imu(t_s, gyro, accel)
 
     def frame(self, frame: Frame) -> VioOutput | None:
-        """Process one frame (FC time); None before VIO has started."""
+        """Process one frame (FC time); None before VIO has started. A keyframe's database
+        work (insert or query) is left for :meth:`idle`, after its pose has gone out (or
+        done first thing in the next call)."""
         from scipy.spatial.transform import Rotation
 
+        self.idle()
         t0 = time.perf_counter()
         grey = to_grey(frame.image)
         tf = self.tracker.process(Frame(frame.seq, frame.t_s, grey))
         state = self.backend.add_frame(tf)
         if state is None:
             return None
-        event = None
+        event, self._event = self._event, None  # found after the last keyframe went out
         if tf.keyframe:
             self._keyframes += 1
             if self.database is not None:
-                state, event = self._relocalisation(tf, grey, state)
+                self._pending = (tf, grey, state)
         out = VioOutput(state, time.perf_counter() - t0, relocalised=event)
         if self.map_points and tf.keyframe and state.tracking != "lost":
             new_ids = set(tf.ids.tolist()) - self._mapped
@@ -179,6 +191,20 @@ class VioEstimator:
             out.free_points = self._free_ray_ends(cam, pts[~good], sigma[~good],
                                                   tids[~good].tolist())
         return out
+
+    def idle(self) -> None:
+        """The database work of the last keyframe, if any: an insert, or a query while the
+        estimate is suspect (module notes), done once its pose has gone out, between frames
+        (ORB-SLAM and VINS-Mono recognise places off the tracking path too). A place found
+        changes the estimate now and is reported with the next frame's output, whose state
+        carries it; the keyframe's own output keeps the state sent."""
+        if self._pending is None:
+            return
+        tf, grey, state = self._pending
+        self._pending = None
+        _, event = self._relocalisation(tf, grey, state)
+        if event is not None:
+            self._event = event
 
     def _free_ray_ends(self, cam: np.ndarray, pts: np.ndarray, sigma: np.ndarray,
                        tids: list[int]) -> np.ndarray:
@@ -222,10 +248,10 @@ class VioEstimator:
                 self._pending_jump = (tf.t_s, jump_vec)  # wait for the next query to agree
                 return state, None
             state = self.backend.relocalise(tf, found.r_world_body, found.pos_ned_m,
-                                            found.seeds)
+                                            found.seeds, sent=True)
             applied = True
         else:  # the map points weighed against the IMU in the smoother
-            state = self.backend.attach_map(tf, found.seeds)
+            state = self.backend.attach_map(tf, found.seeds, sent=True)
             applied = False
         event = RelocEvent(tf.t_s, jump, found.inliers, found.keyframe_t_s, applied,
                            float(np.linalg.norm(state.pos - found.pos_ned_m)))

@@ -31,12 +31,14 @@ class VioRun:
     path_gt_m: float  # over the keyframes
     path_vio_m: float
     resets: int  # reset_counter at the end: failed updates and relocalisations
-    frame_latency_ms_mean: float  # front end + back end, per frame, on this machine
+    frame_latency_ms_mean: float  # frame in -> pose out (front + back end), on this machine
     frame_latency_ms_p95: float
     keyframes: int
     relocalisations: int = 0  # places recognised in the keyframe database (fused or reset)
     reloc_events: list = field(default_factory=list)  # companion.vio.estimator.RelocEvent
     reloc_ms: float = 0.0  # total time in the database (inserts and queries)
+    frame_work_ms_mean: float = 0.0  # all the work per frame: the pose and then the keyframe
+    # database's (VioEstimator.idle, after the pose has gone)
 
 
 def run_vio(rec: dict, calib: CameraCalibration, config: VioConfig | None = None,
@@ -54,7 +56,7 @@ def run_vio(rec: dict, calib: CameraCalibration, config: VioConfig | None = None
     est = VioEstimator(calib, config, origin_ned=tuple(map(float, rec["gt_pos"][0])),
                        origin_yaw_rad=yaw0, relocalise=relocalise)
     imu_t, gyro, acc = rec["imu_t"], rec["imu_gyro"], rec["imu_accel"]
-    j, lat = 0, []
+    j, lat, work = 0, [], []
     for i, (t, img) in enumerate(zip(rec["frames_t"], rec["frames"], strict=True)):
         while j < len(imu_t) and imu_t[j] <= t:
             est.add_imu(float(imu_t[j]), gyro[j], acc[j])
@@ -62,6 +64,8 @@ def run_vio(rec: dict, calib: CameraCalibration, config: VioConfig | None = None
         t0 = time.perf_counter()
         est.frame(Frame(i, float(t), img))
         lat.append((time.perf_counter() - t0) * 1e3)
+        est.idle()  # as the companion does once the pose has gone
+        work.append((time.perf_counter() - t0) * 1e3)
     vio = est.backend
     st = vio.states
     t = np.array([s.t_s for s in st])
@@ -76,4 +80,5 @@ def run_vio(rec: dict, calib: CameraCalibration, config: VioConfig | None = None
     return VioRun(st, float(np.sqrt(np.mean(err ** 2))), float(err.max()), float(err[-1]),
                   length(gt[kf]), length(p[kf]), vio.reset_counter, float(np.mean(lat)),
                   float(np.percentile(lat, 95)), sum(s.keyframe for s in st),
-                  est.relocalisations, list(est.reloc_events), est.reloc_ms)
+                  est.relocalisations, list(est.reloc_events), est.reloc_ms,
+                  float(np.mean(work)))

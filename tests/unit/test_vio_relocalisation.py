@@ -204,6 +204,13 @@ def test_relocalisation_removes_the_drift_of_a_blackout(calib):
     # found at once, from a place seen before the blackout; the jump was big enough to reset
     assert BLACKOUT_S[1] <= e.t_s < BLACKOUT_S[1] + 1.0 and e.keyframe_t_s < BLACKOUT_S[0]
     assert e.applied and e.inliers >= 20 and with_db.backend.reset_counter == 1
+    # the query ran after the keyframe's pose had gone (VioEstimator.idle): that output kept
+    # the state sent, and the next frame's reports the reset and carries it
+    sent = {o.state.t_s: o for o in with_db.outputs}
+    reported = [o for o in with_db.outputs if o.relocalised is not None]
+    assert sent[e.t_s].state.reset_counter == 0 and sent[e.t_s].relocalised is None
+    assert reported[0].relocalised is e and reported[0].state.t_s == pytest.approx(e.t_s + 0.1)
+    assert reported[0].state.reset_counter == 1
     assert err[end].mean() < 0.2 and err[end].mean() < 0.5 * err2[end].mean()
     # the map points handed to the mapping module lie on the wall, with their counts
     before_out = [o for o in with_db.outputs if o.state.t_s < BLACKOUT_S[0]]
