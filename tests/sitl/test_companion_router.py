@@ -187,17 +187,23 @@ def test_signed_gcs_link_with_a_pymavlink_ground_station(tmp_path):
                              "--signing-key", str(key_file)],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
-    def request_version() -> object:
-        gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
-                                  mavutil.mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                                  0, 0, 0, 0, 0, 0)
-        return gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
+    def request_version(tries: int = 1) -> object:
+        for _ in range(tries):  # senders retry (DESIGN.md section 4)
+            gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                                      mavutil.mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                      0, 0, 0, 0, 0, 0)
+            ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=3)
+            if ack is not None:
+                return ack
+        return None
 
     try:
         hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=15,
                             condition="HEARTBEAT.get_srcComponent()==1")
         assert hb is not None and gcs.mav.signing.goodsig_count > 0  # the FC's, signed
-        ack = request_version()
+        # the first command after the FC's first heartbeat went unanswered in 2 of ~20 runs
+        # (the companion had forwarded it; the retries were answered): a GCS retries
+        ack = request_version(tries=3)
         assert ack is not None and ack.result == 0
         gcs.mav.signing.sign_outgoing = False
         assert request_version() is None  # unsigned: refused by the companion
