@@ -157,6 +157,13 @@ def depth_sigma_m(point: np.ndarray, centres, ray_sigma_rad: float) -> float:
     return float(dist[-1]) * ray_sigma_rad / max(sin_widest, 1e-9)
 
 
+def _widest_deg(rays: np.ndarray) -> np.ndarray:
+    """The widest angle [deg] between any two of each set's unit rays (m, n, 3): the arccos
+    of their smallest cosine."""
+    cos_min = np.einsum("mid,mjd->mij", rays, rays).min(axis=(1, 2))
+    return np.degrees(np.arccos(np.clip(cos_min, -1.0, 1.0)))
+
+
 class VioBackend:
     """Feed IMU samples and tracked frames in time order; read states out."""
 
@@ -391,6 +398,11 @@ class VioBackend:
                 poses[key] = self.estimate.atPose3(X(key))
         cams = {kk: _Camera.of(pose, self.body_P_cam) for kk, pose in poses.items()}
         seen = set()
+        # the tracks in order: those with a landmark get this keyframe's factor, the others
+        # with enough views are triangulated, all together (_triangulate_many), and their
+        # factors then go into the graph in the same order
+        order: list[tuple[_Track, np.ndarray | None]] = []  # (track, its pixel or None)
+        candidates: list[tuple[_Track, list]] = []
         for tid, px in zip(tf.ids.tolist(), tf.px, strict=True):
             if tid in self._rejected:
                 continue
@@ -401,14 +413,22 @@ class VioBackend:
                 tr.key = None  # marginalised: start the landmark again from the window
                 tr.obs = [o for o in tr.obs if o[0] in poses]
             if tr.key is not None:
+                order.append((tr, px))
+                continue
+            usable = [o for o in tr.obs if o[0] in poses]
+            if len(usable) >= c.min_obs_triangulate:
+                order.append((tr, None))
+                candidates.append((tr, usable))
+        points = dict(zip((id(tr) for tr, _ in candidates),
+                          self._triangulate_many([u for _, u in candidates], cams), strict=True))
+        usable_of = {id(tr): u for tr, u in candidates}
+        for tr, px in order:
+            if px is not None:
                 g.add(gtsam.GenericProjectionFactorCal3_S2(
                     gtsam.Point2(*px), self.pix_noise, X(k), tr.key, self.K, self.body_P_cam))
                 stamps[tr.key] = tf.t_s
                 continue
-            usable = [o for o in tr.obs if o[0] in poses]
-            if len(usable) < c.min_obs_triangulate:
-                continue
-            pt = self._triangulate(usable, cams)
+            pt = points[id(tr)]
             if pt is None:
                 continue
             tr.key = L(self._next_landmark)
@@ -417,7 +437,7 @@ class VioBackend:
             g.add(gtsam.PriorFactorPoint3(tr.key, pt, gtsam.noiseModel.Isotropic.Sigma(
                 3, c.landmark_prior_m)))
             stamps[tr.key] = tf.t_s
-            for kk, pp in usable:
+            for kk, pp in usable_of[id(tr)]:
                 g.add(gtsam.GenericProjectionFactorCal3_S2(
                     gtsam.Point2(*pp), self.pix_noise, X(kk), tr.key, self.K, self.body_P_cam))
         for tid in [t for t in self._tracks if t not in seen]:
@@ -430,50 +450,58 @@ class VioBackend:
         self._take_estimate()
         self._reject_outliers(k)
 
-    def _triangulate(self, obs, cams: dict) -> np.ndarray | None:
-        """A landmark from its observations ``(keyframe, pixel)``, or None when the views
-        do not fix it: too little baseline, behind or too near a camera, or a view that
-        does not see it where it was tracked. ``cams`` maps each keyframe to its camera
-        (``_Camera``)."""
+    def _triangulate_many(self, tracks: list[list], cams: dict) -> list[np.ndarray | None]:
+        """Landmarks from tracks' observations ``(keyframe, pixel)``, each None when its
+        views do not fix it: too little baseline, behind or too near a camera, or a view
+        that does not see it where it was tracked. ``cams`` maps each keyframe to its camera
+        (``_Camera``). The checks run on all the tracks with as many views at once (one
+        track at a time, numpy's call overhead was most of the cost: ~20 tracks a keyframe).
+        """
         c = self.cfg
-        views = [cams[kk] for kk, _ in obs]
-        px = np.array([pp for _, pp in obs])
-        # The observed bearings first: a triangulated point that passes the reprojection
-        # test below sees each ray within max_reproj_px / f of its bearing, so bearings
-        # closer than min_ray_angle_deg less twice that cannot pass the baseline test. Most
-        # failures are those (recorded 1 m/s maze flight: 1,800 of 2,160 calls, and no
-        # success), and the check costs a tenth of gtsam's triangulation.
-        bearing = np.column_stack([(px[:, 0] - self.calib.cx) / self.calib.fx,
-                                   (px[:, 1] - self.calib.cy) / self.calib.fy,
-                                   np.ones(len(px))])
-        bearing = np.einsum("nij,nj->ni", np.array([v.rot for v in views]), bearing)
-        bearing /= np.linalg.norm(bearing, axis=1, keepdims=True)
+        out: list[np.ndarray | None] = [None] * len(tracks)
+        by_views: dict[int, list[int]] = {}
+        for i, obs in enumerate(tracks):
+            by_views.setdefault(len(obs), []).append(i)
         slack_deg = 2.0 * math.degrees(c.max_reproj_px / min(self.calib.fx, self.calib.fy))
-        if math.degrees(math.acos(float(np.clip((bearing @ bearing.T).min(), -1.0, 1.0)))) \
-                < c.min_ray_angle_deg - slack_deg:
-            return None
-        meas = gtsam.Point2Vector([gtsam.Point2(*pp) for pp in px])
-        try:
-            pt = gtsam.triangulatePoint3(gtsam.Pose3Vector([v.pose for v in views]), self.K,
-                                         meas, 1e-9, True)
-        except RuntimeError:
-            return None
-        centres = np.array([v.centre for v in views])
-        rays = pt - centres
-        rays /= np.maximum(np.linalg.norm(rays, axis=1, keepdims=True), 1e-9)
-        # the widest angle between any two rays is the arccos of their smallest cosine
-        widest = math.degrees(math.acos(float(np.clip((rays @ rays.T).min(), -1.0, 1.0))))
-        if widest < c.min_ray_angle_deg:
-            return None  # too little baseline: the depth is not determined
-        # the point in each camera's frame, p_c = R^T (p_w - t), and its pixels, all views
-        # at once
-        pc = np.einsum("nji,nj->ni", np.array([v.rot for v in views]), pt - centres)
-        if not np.all((pc[:, 2] > c.min_depth_m) & (pc[:, 2] < c.max_depth_m)):
-            return None
-        uv = self._pixels(pc)
-        if np.any(np.linalg.norm(uv - px, axis=1) > c.max_reproj_px):
-            return None
-        return pt
+        for idx in by_views.values():
+            views = [[cams[kk] for kk, _ in tracks[i]] for i in idx]
+            px = np.array([[pp for _, pp in tracks[i]] for i in idx])  # (m, n, 2)
+            rot = np.array([[v.rot for v in vs] for vs in views])  # (m, n, 3, 3)
+            centres = np.array([[v.centre for v in vs] for vs in views])  # (m, n, 3)
+            # The observed bearings first: a triangulated point that passes the reprojection
+            # test below sees each ray within max_reproj_px / f of its bearing, so bearings
+            # closer than min_ray_angle_deg less twice that cannot pass the baseline test.
+            # Most failures are those (recorded 1 m/s maze flight: 1,800 of 2,160 calls,
+            # and no success), and the check costs a tenth of gtsam's triangulation.
+            bearing = np.stack([(px[..., 0] - self.calib.cx) / self.calib.fx,
+                                (px[..., 1] - self.calib.cy) / self.calib.fy,
+                                np.ones(px.shape[:2])], axis=-1)
+            bearing = np.einsum("mnij,mnj->mni", rot, bearing)
+            bearing /= np.linalg.norm(bearing, axis=2, keepdims=True)
+            passed = _widest_deg(bearing) >= c.min_ray_angle_deg - slack_deg
+            pts = np.full((len(idx), 3), np.nan)
+            for j in np.flatnonzero(passed):
+                meas = gtsam.Point2Vector([gtsam.Point2(*pp) for pp in px[j]])
+                try:
+                    pts[j] = gtsam.triangulatePoint3(
+                        gtsam.Pose3Vector([v.pose for v in views[j]]), self.K, meas, 1e-9, True)
+                except RuntimeError:
+                    passed[j] = False
+            if not passed.any():
+                continue
+            pts_s, rot_s, centres_s, px_s = pts[passed], rot[passed], centres[passed], px[passed]
+            rays = pts_s[:, None, :] - centres_s
+            rays /= np.maximum(np.linalg.norm(rays, axis=2, keepdims=True), 1e-9)
+            ok = _widest_deg(rays) >= c.min_ray_angle_deg  # else the depth is not determined
+            # the point in each camera's frame, p_c = R^T (p_w - t), and its pixels
+            pc = np.einsum("mnji,mnj->mni", rot_s, pts_s[:, None, :] - centres_s)
+            ok &= np.all((pc[..., 2] > c.min_depth_m) & (pc[..., 2] < c.max_depth_m), axis=1)
+            uv = self._pixels(pc.reshape(-1, 3)).reshape(px_s.shape)
+            ok &= np.all(np.linalg.norm(uv - px_s, axis=2) <= c.max_reproj_px, axis=1)
+            for j, good in zip(np.flatnonzero(passed), ok, strict=True):
+                if good:
+                    out[idx[j]] = pts[j]
+        return out
 
     def _restart(self, t_s: float, pose, pose_sigmas: np.ndarray, vel,
                  vel_sigma_m_s: float):

@@ -8,7 +8,8 @@ degraded (the IMU carried the estimate, so it drifted), the current keyframe is 
 same way and
 
 1. matched against every descriptor in the database (Hamming distance, brute force:
-   ``cv2.BFMatcher`` with ``NORM_HAMMING``; Lowe's ratio test against the second best),
+   ``cv2.batchDistance`` with ``NORM_HAMMING`` and K=2, BFMatcher's search without a
+   DMatch object per corner; Lowe's ratio test against the second best),
 2. the keyframes that collect the most matches are the place candidates (voting, the idea of
    DBoW2's keyframe scoring without its vocabulary: the database of one flight is small
    enough to search exhaustively; a whole query is ~40 ms at 640 x 480 here),
@@ -94,7 +95,6 @@ class KeyframeDatabase:
         self._orb = cv2.ORB_create(edgeThreshold=self.cfg.patch_px,
                                    patchSize=self.cfg.patch_px, scaleFactor=SCALE_FACTOR,
                                    nlevels=max(self.cfg.query_octaves) + 1)
-        self._matcher = cv2.BFMatcher(cv2.NORM_HAMMING)
         self._keyframes: dict[int, _Keyframe] = {}  # insertion order = age
         self._desc: dict[int, np.ndarray] = {}  # landmark id -> (32,) uint8
         self._point: dict[int, np.ndarray] = {}  # landmark id -> world NED [m]
@@ -115,14 +115,18 @@ class KeyframeDatabase:
         scaled down by ``1.2 ** octave``): (indices into ``px`` that could be described,
         descriptors (k, 32))."""
         import cv2
+        from scipy.spatial import cKDTree
 
         size = float(self.cfg.patch_px) * SCALE_FACTOR ** octave
-        kps = [cv2.KeyPoint(float(x), float(y), size, 0.0, 0.0, octave, i)
-               for i, (x, y) in enumerate(np.asarray(px, float))]
-        kps, desc = self._orb.compute(image, kps)
+        px = np.asarray(px, np.float32).reshape(-1, 2)
+        # KeyPoint_convert makes the keypoints in one call (one cv2.KeyPoint a corner cost
+        # as much as the descriptors); its angle, -1 (none), gives the same descriptors as 0
+        kps, desc = self._orb.compute(image, cv2.KeyPoint_convert(px, size, 0.0, octave))
         if desc is None or not kps:
             return np.zeros(0, dtype=int), np.zeros((0, 32), dtype=np.uint8)
-        return np.array([k.class_id for k in kps], dtype=int), desc
+        # compute drops the corners too near the border and keeps the others, in order and
+        # where they were: which ones are left, from where they are
+        return cKDTree(px).query(cv2.KeyPoint_convert(kps))[1].astype(int), desc
 
     def add(self, kf_id: int, t_s: float, image: np.ndarray, px: np.ndarray,
             landmark_ids: np.ndarray, points_ned_m: np.ndarray, pos_ned_m: np.ndarray) -> int:
@@ -165,6 +169,8 @@ class KeyframeDatabase:
         r_world_body_est
             The current estimate's attitude (its gravity direction checks the PnP pose).
         """
+        import cv2
+
         c = self.cfg
         if not self._keyframes:
             return None
@@ -182,13 +188,17 @@ class KeyframeDatabase:
             idx, desc = self.describe(image, qpx, octave)
             if len(idx) == 0:
                 continue
-            for m in self._matcher.knnMatch(desc, db_desc, k=2):
-                if not m or m[0].distance > c.max_hamming or (
-                        len(m) == 2 and m[0].distance >= c.ratio * m[1].distance):
-                    continue
-                lid, corner = int(db_ids[m[0].trainIdx]), int(idx[m[0].queryIdx])
-                if lid not in best or m[0].distance < best[lid][0]:
-                    best[lid] = (m[0].distance, corner)
+            # the two nearest (what BFMatcher.knnMatch(k=2) finds with it, as arrays: a
+            # DMatch object per corner cost more than the search)
+            dist, nearest = cv2.batchDistance(desc, db_desc, cv2.CV_32S,
+                                              normType=cv2.NORM_HAMMING, K=2)
+            d0, d1 = dist[:, 0].astype(float), dist[:, 1].astype(float)
+            passed = (nearest[:, 0] >= 0) & (d0 <= c.max_hamming) & ~(
+                (nearest[:, 1] >= 0) & (d0 >= c.ratio * d1))
+            for q in np.flatnonzero(passed).tolist():
+                lid, corner = int(db_ids[nearest[q, 0]]), int(idx[q])
+                if lid not in best or d0[q] < best[lid][0]:
+                    best[lid] = (float(d0[q]), corner)
         per_corner: dict[int, tuple[float, int]] = {}
         for lid, (dist, corner) in best.items():
             if corner not in per_corner or dist < per_corner[corner][0]:
@@ -223,14 +233,15 @@ class KeyframeDatabase:
                       track_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The tracks' pixels and ids, then Shi-Tomasi corners away from them (id -1)."""
         import cv2
+        from scipy.spatial import cKDTree
 
         c = self.cfg
         corners = cv2.goodFeaturesToTrack(image, c.query_corners, c.query_quality,
                                           c.query_min_distance_px)
         corners = np.zeros((0, 2)) if corners is None else corners.reshape(-1, 2)
         if len(px) and len(corners):
-            d2 = ((corners[:, None, :] - px[None, :, :]) ** 2).sum(axis=2)
-            corners = corners[d2.min(axis=1) > c.query_min_distance_px ** 2]
+            near = cKDTree(px).query(corners)[0]  # nearest track
+            corners = corners[near > c.query_min_distance_px]
         return (np.concatenate([px, corners]),
                 np.concatenate([track_ids, np.full(len(corners), -1, dtype=np.int64)]))
 
