@@ -95,6 +95,9 @@ class KeyframeDatabase:
         self._orb = cv2.ORB_create(edgeThreshold=self.cfg.patch_px,
                                    patchSize=self.cfg.patch_px, scaleFactor=SCALE_FACTOR,
                                    nlevels=max(self.cfg.query_octaves) + 1)
+        # the database's descriptors are on level 0 only: no pyramid to build for them
+        self._orb_level0 = cv2.ORB_create(edgeThreshold=self.cfg.patch_px,
+                                          patchSize=self.cfg.patch_px, nlevels=1)
         self._keyframes: dict[int, _Keyframe] = {}  # insertion order = age
         self._desc: dict[int, np.ndarray] = {}  # landmark id -> (32,) uint8
         self._point: dict[int, np.ndarray] = {}  # landmark id -> world NED [m]
@@ -114,19 +117,38 @@ class KeyframeDatabase:
         """Upright ORB descriptors at pixel positions, on pyramid level ``octave`` (the image
         scaled down by ``1.2 ** octave``): (indices into ``px`` that could be described,
         descriptors (k, 32))."""
+        return self.describe_levels(image, px, (octave,))[0]
+
+    def describe_levels(self, image: np.ndarray, px: np.ndarray,
+                        octaves: tuple[int, ...]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """:meth:`describe` on each of ``octaves`` (ascending), in one ORB call: it builds
+        its image pyramid once (a call per level built it each time)."""
         import cv2
         from scipy.spatial import cKDTree
 
-        size = float(self.cfg.patch_px) * SCALE_FACTOR ** octave
+        if list(octaves) != sorted(set(octaves)):
+            raise ValueError(f"describe_levels: octaves {octaves} must be distinct, ascending")
         px = np.asarray(px, np.float32).reshape(-1, 2)
+        none = (np.zeros(0, dtype=int), np.zeros((0, 32), dtype=np.uint8))
         # KeyPoint_convert makes the keypoints in one call (one cv2.KeyPoint a corner cost
         # as much as the descriptors); its angle, -1 (none), gives the same descriptors as 0
-        kps, desc = self._orb.compute(image, cv2.KeyPoint_convert(px, size, 0.0, octave))
+        kps: list = []
+        for octave in octaves:
+            kps += cv2.KeyPoint_convert(px, float(self.cfg.patch_px) * SCALE_FACTOR ** octave,
+                                        0.0, octave)
+        orb = self._orb if len(octaves) > 1 or octaves[0] > 0 else self._orb_level0
+        kps, desc = orb.compute(image, kps)
         if desc is None or not kps:
-            return np.zeros(0, dtype=int), np.zeros((0, 32), dtype=np.uint8)
-        # compute drops the corners too near the border and keeps the others, in order and
-        # where they were: which ones are left, from where they are
-        return cKDTree(px).query(cv2.KeyPoint_convert(kps))[1].astype(int), desc
+            return [none] * len(octaves)
+        # compute drops the corners too near the border and keeps the others, level by
+        # level, in order and where they were: which ones are left, from where they are
+        idx = cKDTree(px).query(cv2.KeyPoint_convert(kps))[1].astype(int)
+        levels = np.array([k.octave for k in kps]) if len(octaves) > 1 else None
+        out = []
+        for octave in octaves:
+            sel = slice(None) if levels is None else levels == octave
+            out.append((idx[sel], desc[sel]) if np.any(sel) or levels is None else none)
+        return out
 
     def add(self, kf_id: int, t_s: float, image: np.ndarray, px: np.ndarray,
             landmark_ids: np.ndarray, points_ned_m: np.ndarray, pos_ned_m: np.ndarray) -> int:
@@ -184,8 +206,7 @@ class KeyframeDatabase:
         # larger, and its stored level-0 patch matches the query's coarser level. Per corner
         # its best match over the scales, per landmark its best corner.
         best: dict[int, tuple[float, int]] = {}  # landmark -> (distance, query corner)
-        for octave in c.query_octaves:
-            idx, desc = self.describe(image, qpx, octave)
+        for idx, desc in self.describe_levels(image, qpx, tuple(c.query_octaves)):
             if len(idx) == 0:
                 continue
             # the two nearest (what BFMatcher.knnMatch(k=2) finds with it, as arrays: a
