@@ -21,8 +21,10 @@ back end: how long after its image reaches VIO a pose comes out; issue 6's pose 
 <= 50 ms), all the work per frame (that and the keyframe database's, which runs once the
 pose has gone: ``VioEstimator.idle``) and process CPU time per frame on one core of this
 machine (OpenCV's threads off, the process pinned to one CPU), and what that is as a share
-of the core at 10 Hz. VIO is scored on body poses, the baseline on camera poses (its own
-frame). The scenarios marked ``blackout`` are run again with the camera black for 3 s
+of the core at 10 Hz: the median of ``TIMING_RUNS`` runs on the recording (one with
+``--quick``; the estimates are the same to the bit in each, and the JSON says so per
+scenario: ``vio_same_estimates``). VIO is scored on body poses, the baseline on camera
+poses (its own frame). The scenarios marked ``blackout`` are run again with the camera black for 3 s
 (``BLACKOUT_S``), with relocalisation and without, on the same recording: what
 relocalisation does after a tracking loss. The paper's Pi 4 figures (ORB-SLAM3 at 10 Hz,
 25-30 % CPU, 220 MB; Tables 5 and 10) are printed beside, not compared as if the machines
@@ -51,6 +53,7 @@ PAPER = {"rate": "10 Hz", "cpu": "25-30 % of a Pi 4", "memory": "220 MB",
          "relocalizations": "1-2 per run", "accuracy": "not reported"}
 FLIGHT_S = 60.0  # each flight recorded for this long at most after take-off [s]
 CAMERA_HZ = 10.0
+TIMING_RUNS = 3  # VIO and the baseline timed this many times on each recording (median)
 
 
 @dataclass(frozen=True)
@@ -121,12 +124,13 @@ def _run_baseline(a: dict, calib) -> tuple[object, float, float]:
     return vo, float(np.mean(lat)), cpu_ms
 
 
-def _vio_on(a: dict, calib, relocalise: bool = True) -> tuple[object, dict, dict]:
-    """VIO on a recording: the run, its evo scores, and its unaligned error over time."""
+def _vio_on(a: dict, calib, relocalise: bool = True, run=None) -> tuple[object, dict, dict]:
+    """VIO on a recording (or its ``run`` made before): the run, its evo scores, and its
+    unaligned error over time."""
     from companion.vio.metrics import trajectory_errors
     from companion.vio.offline import run_vio
 
-    r = run_vio(a, calib, relocalise=relocalise)
+    r = run if run is not None else run_vio(a, calib, relocalise=relocalise)
     vt = np.array([s.t_s for s in r.states])
     vp = np.array([s.pos for s in r.states])
     vq = np.array([s.q for s in r.states])
@@ -134,6 +138,22 @@ def _vio_on(a: dict, calib, relocalise: bool = True) -> tuple[object, dict, dict
     err = np.linalg.norm(vp - np.stack(
         [np.interp(vt, a["gt_t"], a["gt_pos"][:, k]) for k in range(3)], axis=1), axis=1)
     return r, scores.as_dict("vio_"), {"vio_t": vt, "vio": vp, "vio_err": err}
+
+
+def _timed_vio(a: dict, calib, same_as=None) -> tuple[object, dict[str, float]]:
+    """VIO on a recording and its per-frame times (ms): pose latency mean and 95th
+    percentile, all the work, process CPU. ``same_as``: an earlier run on the same
+    recording, whose estimates these must equal to the bit."""
+    from companion.vio.offline import run_vio
+
+    cpu0 = _cpu_s()
+    r = run_vio(a, calib)
+    cpu_ms = (_cpu_s() - cpu0) * 1e3 / max(len(a["frames"]), 1)
+    same = same_as is None or (len(same_as.states) == len(r.states) and all(
+        np.array_equal(x.pos, y.pos) for x, y in zip(same_as.states, r.states, strict=True)))
+    return r, {"vio_same_estimates": float(same),"vio_frame_ms_mean": r.frame_latency_ms_mean,
+               "vio_frame_ms_p95": r.frame_latency_ms_p95,
+               "vio_frame_work_ms_mean": r.frame_work_ms_mean, "vio_cpu_ms_per_frame": cpu_ms}
 
 
 def _blacked_out(a: dict) -> dict:
@@ -160,7 +180,8 @@ def _blackout_metrics(a: dict, calib) -> dict[str, float]:
     return m
 
 
-def _score(scn: Scenario, w: int, h: int, seed: int) -> tuple[dict[str, float], dict]:
+def _score(scn: Scenario, w: int, h: int, seed: int,
+           timing_runs: int = 1) -> tuple[dict[str, float], dict]:
     """Record one flight, run VIO and the baseline on it; metrics and what the figure needs."""
     from scipy.spatial.transform import Rotation
 
@@ -173,10 +194,19 @@ def _score(scn: Scenario, w: int, h: int, seed: int) -> tuple[dict[str, float], 
     calib = CameraCalibration.model_validate(rec.calibration)
     a = rec.arrays()
     with _one_core():
-        cpu0 = _cpu_s()
-        r, vio, fig = _vio_on(a, calib)
-        vio_cpu_ms = (_cpu_s() - cpu0) * 1e3 / max(len(a["frames"]), 1)
-        vo, vo_ms, vo_cpu_ms = _run_baseline(a, calib)
+        first, t0 = _timed_vio(a, calib)
+        r, vio, fig = _vio_on(a, calib, run=first)
+        # the times again on the same recording (the estimates are the same to the bit, the
+        # time a frame is not: this VM's speed drifts by a fifth from one minute to the
+        # next): the median of timing_runs runs is quoted
+        times = [t0] + [_timed_vio(a, calib, same_as=r)[1] for _ in range(timing_runs - 1)]
+        vo_runs = [_run_baseline(a, calib) for _ in range(timing_runs)]
+    vo = vo_runs[0][0]
+    vo_ms, vo_cpu_ms = (float(np.median([b[k] for b in vo_runs])) for k in (1, 2))
+    t_med = {k: float(np.median([t[k] for t in times])) for k in times[0]}
+    t_med["vio_same_estimates"] = float(min(t["vio_same_estimates"] for t in times))
+    if not t_med["vio_same_estimates"]:
+        print(f"{scn.name}: VIO's estimates differed between runs on the same recording")
     st = r.states
     cam_c, cam_q = _camera_poses(a, calib)
     ot, op = np.array(vo.traj.t_s), np.array(vo.traj.pos)
@@ -188,10 +218,10 @@ def _score(scn: Scenario, w: int, h: int, seed: int) -> tuple[dict[str, float], 
          "path_gt_m": r.path_gt_m, "keyframes": r.keyframes, "vio_resets": r.resets,
          "vio_tracking_losses": lost, "vio_relocalisations": r.relocalisations,
          "vio_reloc_ms_per_frame": r.reloc_ms / max(len(a["frames"]), 1),
-         "vio_frame_ms_mean": r.frame_latency_ms_mean, "vio_frame_ms_p95": r.frame_latency_ms_p95,
-         "vio_frame_work_ms_mean": r.frame_work_ms_mean,
-         "vio_cpu_ms_per_frame": vio_cpu_ms,
-         "vio_core_pct_at_10hz": vio_cpu_ms * CAMERA_HZ / 10.0,
+         **t_med, "vio_core_pct_at_10hz": t_med["vio_cpu_ms_per_frame"] * CAMERA_HZ / 10.0,
+         "timing_runs": timing_runs,
+         "vio_frame_work_ms_spread": max(t["vio_frame_work_ms_mean"] for t in times)
+         - min(t["vio_frame_work_ms_mean"] for t in times),
          "vo_frame_ms_mean": vo_ms, "vo_cpu_ms_per_frame": vo_cpu_ms,
          "vo_tracking_losses": vo.losses,
          **vio, **base.as_dict("vo_")}
@@ -213,7 +243,7 @@ def run(quick: bool = False, seed: int = 0) -> dict[str, float]:
                                  "stage_offline_recording": 1}
     rows = []
     for scn in scenarios:
-        m, fig = _score(scn, w, h, seed)
+        m, fig = _score(scn, w, h, seed, timing_runs=1 if quick else TIMING_RUNS)
         metrics.update({f"{scn.name}_{k}": v for k, v in m.items()})
         rows.append(_row(scn, m))
         print(" | ".join(rows[-1]), flush=True)  # as it goes: the whole run takes a while

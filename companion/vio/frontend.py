@@ -117,8 +117,9 @@ class FeatureTracker:
                     continue
                 if mask is None:
                     mask = np.full((h, w), 255, dtype=np.uint8)
-                    for x, y in existing:
-                        cv2.circle(mask, (int(x), int(y)), self.cfg.min_distance_px, 0, -1)
+                    # (astype truncates toward zero as int() does: the same centres)
+                    for x, y in existing.astype(np.int32).tolist():
+                        cv2.circle(mask, (x, y), self.cfg.min_distance_px, 0, -1)
                 x0, x1 = gx * w // cols, (gx + 1) * w // cols
                 y0, y1 = gy * h // rows, (gy + 1) * h // rows
                 # on the cell and a margin only: the corner response of the whole image for
