@@ -45,6 +45,12 @@ radius (0.35 m) only where they do not (planner.clearance_path): a vehicle that 
 strays up to ~0.6 m in the first second, and one flying 0.35 m from a wall had no room for it
 (``veg bench faults``, maze: 9/10 recovered with 0.5 m legs, 8/10 with shortest-path legs,
 ``--clearance 0.35``). ``prefer_clearance_m`` equal to the radius gives the shortest paths.
+With ``unseen_wall_m`` (a map from VIO's landmarks) the preferred clearance is kept from the
+unseen cells within that distance of a wall as well, as if the wall went on there (only the
+cost and the shortcuts see them, never the hard radius): a wall's last decimetres, passed
+head-on or at a grazing angle, hold no landmark, and paths rounding the end the map shows
+struck the end that was really there (``veg bench maze --nav vio``: four of the five failed
+trials at one commit, each within 0.2 m of a maze corner point).
 """
 
 from __future__ import annotations
@@ -55,7 +61,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from companion.mapping.grid import L_HIT, OccupancyGrid
+from companion.mapping.grid import L_HIT, OccupancyGrid, clearance
 from companion.mapping.planner import clearance_path, shortest_path
 from companion.mapping.trajectory import Trajectory, shortcut, supercover, time_path
 
@@ -90,8 +96,11 @@ class Navigator:
                  require_seen: bool = True,
                  prefer_clearance_m: float = PREFERRED_CLEARANCE_M,
                  creep_m_s: float = 0.0, gaze_unseen: bool = False,
-                 doubt_hits: int = 0) -> None:
+                 doubt_hits: int = 0, unseen_wall_m: float = 0.0) -> None:
         self.grid = grid
+        # unseen cells this near a wall count as wall for the preferred clearance (module
+        # notes; 0: not)
+        self.unseen_wall_m = unseen_wall_m
         self.gaze_unseen = gaze_unseen
         self.v_max = v_max_m_s
         self.a_max = a_max_m_s2
@@ -171,6 +180,16 @@ class Navigator:
             self._clearance[key] = (self.map_version, dist)
         return dist
 
+    def preferred_clearance(self) -> np.ndarray:
+        """The distances the path's preferred clearance is kept on: :meth:`clearance`, and
+        with ``unseen_wall_m`` to the unseen cells that near a wall too (a wall may go on
+        where nobody has seen: the module notes)."""
+        dist = self.clearance()
+        if self.unseen_wall_m <= 0.0:
+            return dist
+        maybe = (self.grid.logodds == 0.0) & (dist <= self.unseen_wall_m + 1e-9)
+        return clearance((dist <= 1e-9) | maybe, self.grid.spec.cell_m)
+
     def unseen(self) -> np.ndarray:
         """Cells nobody has seen; while doubting, also the cells only the doubt makes free
         (within the radius of a doubted wall): the governor slows for them and the gaze
@@ -231,12 +250,14 @@ class Navigator:
         dist, blocked = self.clearance(), self.blocked()
         a, b = self.grid.cell(*exit_ne), self.grid.cell(*goal_ne)
         wide = self.prefer_clearance_m > self.radius_m
-        path = (clearance_path(dist, a, b, self.radius_m, self.prefer_clearance_m) if wide
+        soft = self.preferred_clearance() if wide else dist
+        path = (clearance_path(dist, a, b, self.radius_m, self.prefer_clearance_m,
+                               prefer_clearance_m=soft) if wide
                 else shortest_path(blocked, a, b, self.method))
         if path is None:
             return None, f"no path from ({start_ne[0]:.2f}, {start_ne[1]:.2f}) to " \
                          f"({goal_ne[0]:.2f}, {goal_ne[1]:.2f})", 0.0
-        verts = (shortcut(path.cells, blocked, dist, self.prefer_clearance_m,
+        verts = (shortcut(path.cells, blocked, soft, self.prefer_clearance_m,
                           0.5 * self.grid.spec.cell_m) if wide
                  else shortcut(path.cells, blocked))
         pts = np.array([self.grid.center(int(r), int(c)) for r, c in verts])

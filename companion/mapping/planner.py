@@ -110,8 +110,8 @@ def path_cost(cells: np.ndarray) -> float:
 
 
 def clearance_path(clearance_m: np.ndarray, start: tuple[int, int], goal: tuple[int, int],
-                   radius_m: float, prefer_m: float,
-                   weight: float = CLEARANCE_WEIGHT) -> GridPath | None:
+                   radius_m: float, prefer_m: float, weight: float = CLEARANCE_WEIGHT,
+                   prefer_clearance_m: np.ndarray | None = None) -> GridPath | None:
     """Cheapest 8-connected path that never comes within ``radius_m`` of an obstacle and
     pays for each metre flown closer than ``prefer_m``. Its diagonal moves may pass a
     blocked cell's corner (MCP_Geometric's move set, ``corner_cut=True`` of
@@ -129,6 +129,10 @@ def clearance_path(clearance_m: np.ndarray, start: tuple[int, int], goal: tuple[
     weight
         Cost per metre added at ``radius_m``: cost = 1 + weight ((prefer - d) / (prefer -
         radius))^2 for radius < d < prefer, 1 beyond.
+    prefer_clearance_m
+        The distances the cost is paid on, when they differ from the hard ones (the same
+        shape; e.g. to places that may be obstacles: Navigator ``unseen_wall_m``); at or
+        within ``radius_m`` of those the cost is 1 + weight, not blocked.
 
     Returns
     -------
@@ -141,8 +145,12 @@ def clearance_path(clearance_m: np.ndarray, start: tuple[int, int], goal: tuple[
     s, g = tuple(map(int, start)), tuple(map(int, goal))
     _index(s, d.shape, "start")  # out-of-grid cells: a VegError naming which
     _index(g, d.shape, "goal")
+    soft = d if prefer_clearance_m is None else np.asarray(prefer_clearance_m, dtype=float)
+    if soft.shape != d.shape:
+        raise VegError(f"planner: the preferred-clearance map has shape {soft.shape}, the "
+                       f"clearance map {d.shape}")
     band = max(prefer_m - radius_m, 1e-9)
-    cost = 1.0 + weight * np.clip((prefer_m - d) / band, 0.0, 1.0) ** 2
+    cost = 1.0 + weight * np.clip((prefer_m - soft) / band, 0.0, 1.0) ** 2
     cost[d <= radius_m + 1e-9] = np.inf
     if not (np.isfinite(cost[s]) and np.isfinite(cost[g])):
         return None

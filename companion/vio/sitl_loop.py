@@ -50,6 +50,10 @@ VIO_CREEP_M_S = 0.2
 #: walls of at most this many hits are doubted (looked at again) when no other way is left
 VIO_DOUBT_HITS = 3
 
+#: unseen cells this near a wall count as wall for the preferred clearance (Navigator
+#: ``unseen_wall_m``)
+VIO_UNSEEN_WALL_M = 0.5
+
 
 def vio_navigator_options() -> dict:
     """Navigator settings for a map from VIO's landmarks: creep into unseen space at
@@ -57,8 +61,11 @@ def vio_navigator_options() -> dict:
     ``gaze_unseen``: the wall ends a forward camera passes without parallax), and doubt walls
     of at most VIO_DOUBT_HITS hits when nothing else leaves a way (``doubt_hits``: a landmark
     on a wall's end, seen against the wall behind it, is placed beyond the end and closed
-    the way round it in ``veg bench maze --nav vio`` seeds 13 and 17)."""
-    return {"creep_m_s": VIO_CREEP_M_S, "gaze_unseen": True, "doubt_hits": VIO_DOUBT_HITS}
+    the way round it in ``veg bench maze --nav vio`` seeds 13 and 17), and keep the
+    preferred clearance from unseen cells within VIO_UNSEEN_WALL_M of a wall (``unseen_wall_m``:
+    the wall's unmapped end)."""
+    return {"creep_m_s": VIO_CREEP_M_S, "gaze_unseen": True, "doubt_hits": VIO_DOUBT_HITS,
+            "unseen_wall_m": VIO_UNSEEN_WALL_M}
 
 
 def obstacle_detector():

@@ -262,3 +262,36 @@ def test_a_doubted_wall_that_rays_clear_is_flown_through_as_free_space():
     trace, t_end = _follow(nav, t, 30.0)
     assert not nav.doubting  # the map leaves a way again: planned on it as it is
     assert nav.done(t_end) and trace[-1][0] == pytest.approx(7.0)
+
+
+def _wall_with_unseen_end(gap_top_row: int = 39):
+    """A 4 x 8 m corridor seen free, walls along n = 0 and at row ``gap_top_row``, and a
+    wall from n = 0 to 2.4 m at e = 4 m of which only the part to 2.0 m is mapped: the
+    cells round its last 0.4 m (n 2.0 .. 3.0, e 3.6 .. 4.4) nobody has seen."""
+    grid = OccupancyGrid(GridSpec(origin_ne=(0.0, 0.0), size_m=(4.0, 8.0)))
+    grid.logodds[:, :] = -1.0
+    grid.logodds[0, :] = grid.logodds[gap_top_row:, :] = 3.0
+    grid.logodds[:20, 40] = 3.0
+    grid.logodds[20:30, 36:45] = 0.0
+    return grid
+
+
+def test_unseen_cells_beside_a_wall_are_kept_clear_of_as_if_the_wall_went_on():
+    true_end = np.array([2.4, 4.0])
+
+    def nearest_to_end(route):
+        pts = np.concatenate([np.linspace(a, b, 50) for a, b in itertools.pairwise(route)])
+        return float(np.min(np.linalg.norm(pts - true_end, axis=1)))
+
+    start, goal = np.array([1.5, 1.0]), np.array([1.5, 7.0])
+    plain = Navigator(_wall_with_unseen_end(), require_seen=False).route(start, goal)
+    wary = Navigator(_wall_with_unseen_end(), require_seen=False,
+                     unseen_wall_m=0.5).route(start, goal)
+    assert plain is not None and wary is not None
+    assert nearest_to_end(plain) < 0.3  # round the mapped end: through the real one's margin
+    assert nearest_to_end(wary) >= 0.4  # round the end as if the wall went on 0.5 m
+    # a soft rule: a gap that only the unseen cells narrow is still flown through
+    narrow = Navigator(_wall_with_unseen_end(gap_top_row=30), require_seen=False,
+                       unseen_wall_m=0.5)
+    route = narrow.route(start, goal)
+    assert route is not None and route[:, 0].max() > 2.0
