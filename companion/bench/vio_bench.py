@@ -142,8 +142,8 @@ def _vio_on(a: dict, calib, relocalise: bool = True, run=None) -> tuple[object, 
 
 def _timed_vio(a: dict, calib, same_as=None) -> tuple[object, dict[str, float]]:
     """VIO on a recording and its per-frame times (ms): pose latency mean and 95th
-    percentile, all the work, process CPU. ``same_as``: an earlier run on the same
-    recording, whose estimates these must equal to the bit."""
+    percentile, all the work, process CPU; with ``same_as`` (an earlier run on the same
+    recording) whether this run's estimates equal its to the bit."""
     from companion.vio.offline import run_vio
 
     cpu0 = _cpu_s()
@@ -151,7 +151,8 @@ def _timed_vio(a: dict, calib, same_as=None) -> tuple[object, dict[str, float]]:
     cpu_ms = (_cpu_s() - cpu0) * 1e3 / max(len(a["frames"]), 1)
     same = same_as is None or (len(same_as.states) == len(r.states) and all(
         np.array_equal(x.pos, y.pos) for x, y in zip(same_as.states, r.states, strict=True)))
-    return r, {"vio_same_estimates": float(same),"vio_frame_ms_mean": r.frame_latency_ms_mean,
+    return r, {"vio_same_estimates": float(same),
+               "vio_frame_ms_mean": r.frame_latency_ms_mean,
                "vio_frame_ms_p95": r.frame_latency_ms_p95,
                "vio_frame_work_ms_mean": r.frame_work_ms_mean, "vio_cpu_ms_per_frame": cpu_ms}
 

@@ -401,8 +401,8 @@ class VioBackend:
         # the tracks in order: those with a landmark get this keyframe's factor, the others
         # with enough views are triangulated, all together (_triangulate_many), and their
         # factors then go into the graph in the same order
-        order: list[tuple[_Track, np.ndarray | None]] = []  # (track, its pixel or None)
-        candidates: list[tuple[_Track, list]] = []
+        order: list[tuple[_Track, np.ndarray | int]] = []  # (track, pixel or candidate)
+        candidates: list[list] = []  # the usable observations of each track to triangulate
         for tid, px in zip(tf.ids.tolist(), tf.px, strict=True):
             if tid in self._rejected:
                 continue
@@ -417,18 +417,16 @@ class VioBackend:
                 continue
             usable = [o for o in tr.obs if o[0] in poses]
             if len(usable) >= c.min_obs_triangulate:
-                order.append((tr, None))
-                candidates.append((tr, usable))
-        points = dict(zip((id(tr) for tr, _ in candidates),
-                          self._triangulate_many([u for _, u in candidates], cams), strict=True))
-        usable_of = {id(tr): u for tr, u in candidates}
+                order.append((tr, len(candidates)))
+                candidates.append(usable)
+        points = self._triangulate_many(candidates, cams)
         for tr, px in order:
-            if px is not None:
+            if not isinstance(px, int):
                 g.add(gtsam.GenericProjectionFactorCal3_S2(
                     gtsam.Point2(*px), self.pix_noise, X(k), tr.key, self.K, self.body_P_cam))
                 stamps[tr.key] = tf.t_s
                 continue
-            pt = points[id(tr)]
+            usable, pt = candidates[px], points[px]
             if pt is None:
                 continue
             tr.key = L(self._next_landmark)
@@ -437,7 +435,7 @@ class VioBackend:
             g.add(gtsam.PriorFactorPoint3(tr.key, pt, gtsam.noiseModel.Isotropic.Sigma(
                 3, c.landmark_prior_m)))
             stamps[tr.key] = tf.t_s
-            for kk, pp in usable_of[id(tr)]:
+            for kk, pp in usable:
                 g.add(gtsam.GenericProjectionFactorCal3_S2(
                     gtsam.Point2(*pp), self.pix_noise, X(kk), tr.key, self.K, self.body_P_cam))
         for tid in [t for t in self._tracks if t not in seen]:

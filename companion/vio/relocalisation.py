@@ -121,34 +121,29 @@ class KeyframeDatabase:
 
     def describe_levels(self, image: np.ndarray, px: np.ndarray,
                         octaves: tuple[int, ...]) -> list[tuple[np.ndarray, np.ndarray]]:
-        """:meth:`describe` on each of ``octaves`` (ascending), in one ORB call: it builds
-        its image pyramid once (a call per level built it each time)."""
+        """:meth:`describe` on each of ``octaves``, in one ORB call: it builds its image
+        pyramid once (a call per level built it each time)."""
         import cv2
         from scipy.spatial import cKDTree
 
-        if list(octaves) != sorted(set(octaves)):
-            raise ValueError(f"describe_levels: octaves {octaves} must be distinct, ascending")
         px = np.asarray(px, np.float32).reshape(-1, 2)
-        none = (np.zeros(0, dtype=int), np.zeros((0, 32), dtype=np.uint8))
         # KeyPoint_convert makes the keypoints in one call (one cv2.KeyPoint a corner cost
         # as much as the descriptors); its angle, -1 (none), gives the same descriptors as 0
         kps: list = []
         for octave in octaves:
             kps += cv2.KeyPoint_convert(px, float(self.cfg.patch_px) * SCALE_FACTOR ** octave,
                                         0.0, octave)
-        orb = self._orb if len(octaves) > 1 or octaves[0] > 0 else self._orb_level0
+        orb = self._orb_level0 if tuple(octaves) == (0,) else self._orb
         kps, desc = orb.compute(image, kps)
         if desc is None or not kps:
-            return [none] * len(octaves)
-        # compute drops the corners too near the border and keeps the others, level by
-        # level, in order and where they were: which ones are left, from where they are
+            return [(np.zeros(0, dtype=int), np.zeros((0, 32), dtype=np.uint8))] * len(octaves)
+        # compute drops the corners too near the border and keeps the others where they
+        # were: which ones are left, from where they are
         idx = cKDTree(px).query(cv2.KeyPoint_convert(kps))[1].astype(int)
-        levels = np.array([k.octave for k in kps]) if len(octaves) > 1 else None
-        out = []
-        for octave in octaves:
-            sel = slice(None) if levels is None else levels == octave
-            out.append((idx[sel], desc[sel]) if np.any(sel) or levels is None else none)
-        return out
+        if len(octaves) == 1:
+            return [(idx, desc)]
+        levels = np.array([k.octave for k in kps])
+        return [(idx[levels == octave], desc[levels == octave]) for octave in octaves]
 
     def add(self, kf_id: int, t_s: float, image: np.ndarray, px: np.ndarray,
             landmark_ids: np.ndarray, points_ned_m: np.ndarray, pos_ned_m: np.ndarray) -> int:
