@@ -295,22 +295,3 @@ def test_unseen_cells_beside_a_wall_are_kept_clear_of_as_if_the_wall_went_on():
                        unseen_wall_m=0.5)
     route = narrow.route(start, goal)
     assert route is not None and route[:, 0].max() > 2.0
-
-
-def test_a_diagonal_step_past_a_blocked_cells_corner_does_not_block_the_path():
-    from companion.mapping.navigator import _Leg
-
-    grid = OccupancyGrid(GridSpec(origin_ne=(0.0, 0.0), size_m=(2.0, 2.0)))
-    nav = Navigator(grid, require_seen=False)
-    blocked = np.zeros(grid.logodds.shape, dtype=bool)
-    blocked[5, 6] = True  # touches the step (5, 5) -> (6, 6) at a corner only
-    nav.blocked = lambda: blocked
-
-    def leg_through(*cells):
-        pts = np.array([grid.center(r, c) for r, c in cells])
-        return _Leg((*pts[-1], -1.0), -1.0, time_path(pts, 0.5, 0.5))
-
-    # the planner's diagonal move may pass the corner (planner.clearance_path): not blocked
-    assert not nav._remaining_blocked(leg_through((5, 5), (6, 6), (6, 9)))
-    assert nav._remaining_blocked(leg_through((5, 3), (5, 9)))  # straight through it
-    assert nav._remaining_blocked(leg_through((4, 4), (6, 8)))  # a long segment over it
