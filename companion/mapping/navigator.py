@@ -334,22 +334,14 @@ class Navigator:
         return True
 
     def _remaining_cells(self, leg: _Leg) -> list[tuple[int, int]]:
-        """Grid cells along the rest of the path, in order: the supercover of each segment,
-        but of a step to a diagonal neighbour only its two cells. The planner's diagonal
-        moves may pass a blocked cell's corner (planner.clearance_path) and the shortcut
-        keeps such steps where it merges nothing; counting the corner cells made every path
-        through one "blocked" as soon as it was planned, and the navigator replanned it at
-        every map update (``veg demo --seed 1``: 17 times in 1.7 s)."""
+        """Grid cells along the rest of the path, in order (supercover of each segment)."""
         here = leg.traj.position_at(leg.s)
         i = int(np.searchsorted(leg.traj.s, leg.s, side="right"))
         pts = [here, *leg.traj.points[i:]]
         cells: list[tuple[int, int]] = []
         for a, b in itertools.pairwise(pts):
             ca, cb = self.grid.cell(*a), self.grid.cell(*b)
-            if max(abs(ca[0] - cb[0]), abs(ca[1] - cb[1])) == 1:
-                cells += [tuple(ca), tuple(cb)]
-            else:
-                cells += supercover(ca[0], ca[1], cb[0], cb[1])
+            cells += supercover(ca[0], ca[1], cb[0], cb[1])
         return cells
 
     def _remaining_blocked(self, leg: _Leg) -> bool:
