@@ -130,17 +130,9 @@ def run(quick: bool = False, seed: int = 0, coco: str | None = None,
     print_table("veg bench vision: detection (AP@0.5, VOC; one core, 320 x 320)",
                 ["set", "detector", "mAP@0.5", "AP person / car / backpack / phone",
                  "person P / R @0.25", "ms median", "FPS", "CPU ms"], rows)
-    face_row = ["not run", "-", "-", "-"]
+    face_row = ["not run", "-", "-"]
     if faces_dir.is_dir():
-        from companion.vision.facedb import evaluate as faces_eval
-
-        f = faces_eval(faces_dir, splits=3 if quick else 10, seed=seed)
-        for k, v in f.items():
-            if isinstance(v, (int, float)):
-                m[f"faces_{k}"] = v
-        face_row = [f"{f['accuracy_mean']:.3f} (closed set {f['closed_set_accuracy_mean']:.3f})",
-                    f"{f['false_positive_rate_mean']:.3f}", f"{f['ms_per_face']:.1f}",
-                    f"{f['people']} people, {f['splits']} splits"]
+        face_row = _faces_still(faces_dir, quick, seed, m)
         _faces_in_flight(faces_dir, m)
     else:
         notes.append(f"faces: {faces_dir} absent, skipped (--faces DIR)")
@@ -169,6 +161,29 @@ def run(quick: bool = False, seed: int = 0, coco: str | None = None,
     path = write_result("vision", m, seed)
     print_provenance(seed, path)
     return m
+
+
+def _faces_still(faces_dir: Path, quick: bool, seed: int, m: dict[str, float]) -> list[str]:
+    """The ORL protocol (companion.vision.facedb.evaluate) with the default features
+    (metrics ``faces_*``) and, beside it, PCA on the pixels, the classic eigenfaces
+    (``faces_pixels_*``); a table of both; returns the default's row for the paper table."""
+    from companion.vision.facedb import evaluate as faces_eval
+    from companion.vision.faces import DEFAULT_FEATURES, FEATURE_KINDS
+
+    rows = []
+    for kind in sorted(FEATURE_KINDS, key=lambda k: k != DEFAULT_FEATURES):
+        f = faces_eval(faces_dir, splits=3 if quick else 10, seed=seed, features=kind)
+        prefix = "faces_" if kind == DEFAULT_FEATURES else f"faces_{kind}_"
+        m.update({prefix + k: v for k, v in f.items() if isinstance(v, (int, float))})
+        rows.append([kind + (" (default)" if kind == DEFAULT_FEATURES else ""),
+                     f"{f['accuracy_mean']:.3f}", f"{f['closed_set_accuracy_mean']:.3f}",
+                     f"{f['false_positive_rate_mean']:.3f}", f"{f['ms_per_face']:.1f}"])
+    print_table(f"veg bench vision: faces on {faces_dir.name} ({f['people']} people, "
+                f"{f['splits']} splits, {f['enroll_per_person']} enrolled per person, "
+                f"{f['unknown_people']} strangers; PCA -> Fisher -> Mahalanobis on)",
+                ["features", "accuracy (rejection = wrong)", "closed set", "false positives",
+                 "ms per face"], rows)
+    return [f"{rows[0][1]} (closed set {rows[0][2]})", rows[0][3], rows[0][4]]
 
 
 def _faces_in_flight(faces_dir: Path, m: dict[str, float]) -> None:

@@ -438,10 +438,12 @@ def _cmd_faces(args: argparse.Namespace) -> int:
     )
 
     if args.action == "eval":
-        r = evaluate(Path(args.dir), args.enroll, args.unknown, args.splits, args.seed)
+        r = evaluate(Path(args.dir), args.enroll, args.unknown, args.splits, args.seed,
+                     features=args.features)
         print_table(f"veg faces eval: {args.dir} ({r['people']} people, {r['images']} images, "
                     f"{r['splits']} splits, {r['enroll_per_person']} enrolled per person, "
-                    f"{r['unknown_people']} left out)", ["metric", "value"], [
+                    f"{r['unknown_people']} left out; PCA on {r['features']})",
+                    ["metric", "value"], [
                         ["faces detected (Haar)", f"{r['faces_detected']}/{r['images']}"],
                         ["accuracy (enrolled people, rejection = wrong)",
                          f"{r['accuracy_mean']:.3f} +- {r['accuracy_std']:.3f}"],
@@ -686,6 +688,7 @@ def build_parser() -> argparse.ArgumentParser:
     q.set_defaults(func=_cmd_mission)
 
     from companion.vision.facedb import DEFAULT_DB
+    from companion.vision.faces import DEFAULT_FEATURES, FEATURE_KINDS
 
     p = sub.add_parser("faces", help="face recognition: enroll, list, remove people; evaluate")
     fsub = p.add_subparsers(dest="action", metavar="ACTION")
@@ -710,6 +713,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--unknown", type=int, default=10, help="people left out of enrolment (10)")
     q.add_argument("--splits", type=int, default=10, help="random splits (10)")
     q.add_argument("--seed", type=int, default=0, help="split seed (0)")
+    q.add_argument("--features", choices=FEATURE_KINDS, default=DEFAULT_FEATURES,
+                   help=f"what the PCA is fitted on: HOG descriptors of the crop or its "
+                        f"pixels (classic eigenfaces) (default {DEFAULT_FEATURES})")
     q.set_defaults(func=_cmd_faces)
 
     p = sub.add_parser("log", help="the surveillance log: export")

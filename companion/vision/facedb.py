@@ -20,7 +20,14 @@ from pathlib import Path
 import numpy as np
 
 from companion.errors import VegError
-from companion.vision.faces import CROP_PX, FaceAligner, FaceModel, image_files, read_gray
+from companion.vision.faces import (
+    CROP_PX,
+    DEFAULT_FEATURES,
+    FaceAligner,
+    FaceModel,
+    image_files,
+    read_gray,
+)
 
 FORMAT_VERSION = 2
 READS_VERSIONS = (1, 2)  # version 1: no background people
@@ -140,7 +147,7 @@ def crops_from_folder(folder: Path, aligner: FaceAligner) -> tuple[np.ndarray, l
 
 
 def evaluate(root: Path, enroll_per_person: int = 5, unknown_people: int = 10,
-             splits: int = 10, seed: int = 0) -> dict:
+             splits: int = 10, seed: int = 0, features: str = DEFAULT_FEATURES) -> dict:
     """The ORL-style protocol on ``root`` (one folder of images per person).
 
     Per split (seeded): ``unknown_people`` people are left out of enrolment; every other
@@ -148,6 +155,7 @@ def evaluate(root: Path, enroll_per_person: int = 5, unknown_people: int = 10,
     faces of enrolled people given their own name (a rejection counts as wrong); closed-set
     accuracy: the nearest person is right (no rejection); false-positive rate: faces of the
     people left out given any enrolled name. Detection failures count as wrong answers.
+    ``features``: what the model's PCA is fitted on (companion.vision.faces.FEATURE_KINDS).
     """
     root = Path(root)
     people = sorted(p for p in root.iterdir() if p.is_dir()) if root.is_dir() else []
@@ -180,7 +188,7 @@ def evaluate(root: Path, enroll_per_person: int = 5, unknown_people: int = 10,
                     x.append(imgs[j])
                     y.append(ci)
             tests += [(name, imgs[j]) for j in pick[enroll_per_person:]]
-        model = FaceModel.fit(np.array(x), np.array(y), known)
+        model = FaceModel.fit(np.array(x), np.array(y), known, features=features)
         ok = [c for _, c in tests if c is not None]
         t1 = time.perf_counter()
         answers = iter(model.identify(np.array(ok)) if ok else [])
@@ -201,7 +209,7 @@ def evaluate(root: Path, enroll_per_person: int = 5, unknown_people: int = 10,
     return {"people": len(people), "images": n_images,
             "faces_detected": sum(c is not None for v in faces.values() for c in v),
             "splits": splits, "enroll_per_person": enroll_per_person,
-            "unknown_people": unknown_people, "seed": seed,
+            "unknown_people": unknown_people, "seed": seed, "features": features,
             "accuracy_mean": float(np.mean(acc)), "accuracy_std": float(np.std(acc)),
             "closed_set_accuracy_mean": float(np.mean(closed)),
             "false_positive_rate_mean": float(np.nanmean(fp)),

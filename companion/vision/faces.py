@@ -10,25 +10,37 @@ unknown-rejection threshold.
   transform onto fixed eye points) was tried and dropped: it found both eyes in 2/3 of the
   ORL faces only, and the mix of eye-aligned and box-aligned crops lowered the closed-set
   accuracy from 97 % to 94 %.
+* Features: the crop's HOG descriptor (Dalal & Triggs 2005; signed gradient directions, see
+  HOG_WINDOW_PX) by default, or the crop's pixels averaged down to 32 x 32 (``features=
+  "pixels"``: classic eigenfaces, Turk & Pentland 1991). Gradient histograms pooled over
+  8 px cells shrug off the Haar box's jitter and the lighting that pixels carry into every
+  component; unsigned gradients (180 deg) named fewer (see the figures below).
 * Model: each enrolled crop and eight warped copies of it (shifted 4 px, turned 6 deg,
-  scaled 6 %: virtual samples of the Haar box's jitter), averaged down to 32 x 32, then PCA
-  (eigenfaces, Turk & Pentland 1991) and, in that subspace, the pooled within-person
-  covariance shrunk toward its diagonal (Mahalanobis; the shrinkage keeps it invertible
-  with a few images per person). With three or more people enrolled, Fisher's C - 1
-  discriminant directions of the whitened space are kept (Fisherfaces, Belhumeur et al.
-  1997), where the Mahalanobis distance is Euclidean; with fewer, the whole PCA subspace.
-  The face is the nearest person if its rejection score is under the threshold, else
-  unknown. The score is the nearest squared distance over the median of the others' (a
-  stranger is about as far from every enrolled person; one person enrolled: the distance).
-  On ORL (``veg faces eval``, 10 splits, 20 people enrolled with 5 images, 10 strangers):
-  accuracy with rejection 80.3 % -> 89.0 %, false positives 3.9 % -> 2.9 %, closed-set
-  accuracy 97.6 % -> 98.5 % against PCA on the 128 x 128 crop and its mirror image with
-  the plain distance (mirror images, kept with that model, raised the false positives to
-  4.7 % with this one; the 32 x 32 features change no figure and fit 10 x faster).
+  scaled 6 %: virtual samples of the Haar box's jitter), their features, then PCA and, in
+  that subspace, the pooled within-person covariance shrunk toward its diagonal
+  (Mahalanobis; the shrinkage keeps it invertible with a few images per person). With three
+  or more people enrolled, Fisher's C - 1 discriminant directions of the whitened space are
+  kept (Fisherfaces, Belhumeur et al. 1997), where the Mahalanobis distance is Euclidean;
+  with fewer, the whole PCA subspace. The face is the nearest person if its rejection score
+  is under the threshold, else unknown. The score is the nearest squared distance over the
+  median of the others' (a stranger is about as far from every enrolled person; one person
+  enrolled: the distance).
+* On ORL (``veg faces eval``, 10 splits, 20 people enrolled with 5 images, 10 strangers),
+  accuracy with rejection / false positives / closed-set accuracy:
+  pixels 80.3 % / 3.9 % / 97.6 % with PCA on the 128 x 128 crop and the plain distance;
+  with the 32 x 32 pixels, virtual samples, Fisher's subspace and the cohort score
+  89.0 % / 2.9 % / 98.5 % (threshold at the full LOO quantile); the oracle threshold (chosen
+  on the strangers) could not do better than 89 % at 2 %, so the features were the limit.
+  HOG unsigned 96.7 % / 1.6 % / 99.0 % (seed 0; 2 % false positives: 97.2 % at best),
+  signed 97.3 % / 1.7 % / 99.6 % (seed 0, LOO_QUANTILE_PER_FP), and over seeds 0-7 (80
+  splits) 96.9 % / 2.5 %: seeds 4-7, not used to choose anything, gave 97.1 % / 3.0 %,
+  most of it one pair of look-alike people (ORL s12 taken for s21 in 38 of 121 false
+  positives). Mirror images, kept with the pixels model, raised the false positives to
+  4.7 %; averaging a face's distances over its warped copies changed nothing.
 * Threshold: calibrated on the enrolled faces alone (no test data), leaving one person out
   at a time: a model fitted on the others sees that person's faces as an unknown person's,
-  and the threshold accepts ``target_fp`` of those scores. (Scores of training faces, or of
-  faces whose person is still in the model, are far too optimistic.)
+  and the threshold is their quantile at ``target_fp`` x LOO_QUANTILE_PER_FP. (Scores of
+  training faces, or of faces whose person is still in the model, are far too optimistic.)
 """
 
 from __future__ import annotations
@@ -102,7 +114,17 @@ class FaceAligner:
         return [(box, self.crop(gray, box)) for box in self.detect(gray)]
 
 
-FEATURE_PX = 32  # the crop averaged down to this before PCA (module docstring)
+FEATURE_KINDS = ("hog", "pixels")  # what PCA is fitted on (module docstring)
+DEFAULT_FEATURES = "hog"
+FEATURE_PX = 32  # "pixels": the crop averaged down to this before PCA
+# "hog": Dalal & Triggs (2005) histograms of oriented gradients on the crop resized to 64 px:
+# 8 px cells, 2 x 2-cell blocks L2-Hys normalised at an 8 px stride (their R-HOG defaults),
+# 9 bins of signed direction over 360 deg (a face's dark eyes, brows and mouth on lighter
+# skin keep the sign; unsigned, 180 deg, named fewer: module docstring): 7 x 7 x 36 = 1764.
+HOG_WINDOW_PX = 64
+_HOG = cv2.HOGDescriptor((HOG_WINDOW_PX, HOG_WINDOW_PX), (16, 16), (8, 8), (8, 8), 9,
+                         1, -1.0, cv2.HOGDescriptor_L2Hys, 0.2, False,
+                         cv2.HOGDescriptor_DEFAULT_NLEVELS, True)
 # virtual samples per enrolled face: (dx_px, dy_px, rotation_deg, scale) on the 128 px crop
 VIRTUAL_WARPS = ((-4, -4, 0, 1.0), (-4, 4, 0, 1.0), (4, -4, 0, 1.0), (4, 4, 0, 1.0),
                  (0, 0, -6, 1.0), (0, 0, 6, 1.0), (0, 0, 0, 0.94), (0, 0, 0, 1.06))
@@ -115,6 +137,15 @@ FEW_PEOPLE_FOR_CALIBRATION = 20
 # ORL people as background named none of the 100 strangers s21..s30 (and 20-92 % of the
 # watched people's test faces: fewest with one person watched).
 ENOUGH_BACKGROUND_PEOPLE = 10
+
+
+# The threshold is the leave-one-person-out scores' quantile at this fraction of target_fp.
+# On ORL (signed HOG, seeds 0-3 x 10 splits, 20 people enrolled) the quantile q itself let
+# 1.7 q of the strangers through (q = 2 %: 3.4 %), though pooled over the 40 splits the two
+# score distributions agree (one threshold for all: 2.5 %): per split the quantile of 100
+# scores from 20 people is noisy, and a stranger who looks like an enrolled person brings
+# all ten of his images at once. Half the quantile: 2.0 % there.
+LOO_QUANTILE_PER_FP = 0.5
 
 
 def virtual_samples(crops: np.ndarray) -> np.ndarray:
@@ -131,12 +162,19 @@ def virtual_samples(crops: np.ndarray) -> np.ndarray:
     return np.concatenate(out)
 
 
-def _features(crops: np.ndarray) -> np.ndarray:
-    """(N, FEATURE_PX**2) float32 vectors of (N, CROP_PX, CROP_PX) crops."""
+def _features(crops: np.ndarray, kind: str = DEFAULT_FEATURES) -> np.ndarray:
+    """(N, P) float32 feature vectors of (N, CROP_PX, CROP_PX) crops: ``kind`` "hog" (the
+    crop's HOG descriptor) or "pixels" (the crop averaged to FEATURE_PX, P = FEATURE_PX**2)."""
     crops = np.asarray(crops)
-    small = [cv2.resize(x, (FEATURE_PX, FEATURE_PX), interpolation=cv2.INTER_AREA)
-             for x in crops]
-    return np.asarray(small, dtype=np.float32).reshape(len(crops), -1)
+    if kind == "pixels":
+        small = [cv2.resize(x, (FEATURE_PX, FEATURE_PX), interpolation=cv2.INTER_AREA)
+                 for x in crops]
+        return np.asarray(small, dtype=np.float32).reshape(len(crops), -1)
+    if kind == "hog":
+        win = (HOG_WINDOW_PX, HOG_WINDOW_PX)
+        return np.asarray([_HOG.compute(cv2.resize(x, win, interpolation=cv2.INTER_AREA))
+                           for x in crops], dtype=np.float32).reshape(len(crops), -1)
+    raise VegError(f"faces: features {kind!r} unknown (one of {', '.join(FEATURE_KINDS)})")
 
 
 def _pca(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -194,24 +232,29 @@ class FaceModel:
     names: list[str]
     cohort: bool = False  # True: rejection_score's ratio; False: the nearest distance
     background: frozenset[str] = frozenset()  # enrolled to calibrate, never named
+    features: str = DEFAULT_FEATURES  # FEATURE_KINDS: what the PCA was fitted on
 
     @classmethod
     def fit(cls, crops: np.ndarray, labels: np.ndarray, names: list[str],
             variance: float = 0.95, shrinkage: float = 0.1, target_fp: float = 0.02,
-            folds: int = 5, background: frozenset[str] = frozenset()) -> FaceModel:
+            folds: int = 5, background: frozenset[str] = frozenset(),
+            features: str = DEFAULT_FEATURES) -> FaceModel:
         """Fit on enrolled crops; the threshold calibrated on them (module docstring).
 
         People in ``background`` are modelled and calibrated on like the others, but a face
         nearest to one of them is unknown: enrolling people who are not on the watch list
         gives the threshold the strangers it needs (FEW_PEOPLE_FOR_CALIBRATION)."""
-        model = cls._fit(crops, labels, names, variance, shrinkage)
+        if features not in FEATURE_KINDS:
+            raise VegError(f"faces: features {features!r} unknown (one of "
+                           f"{', '.join(FEATURE_KINDS)})")
+        model = cls._fit(crops, labels, names, variance, shrinkage, features)
         model.threshold = cls._calibrate(crops, labels, names, variance, shrinkage,
-                                         target_fp, folds, model.cohort)
+                                         target_fp, folds, model.cohort, features)
         model.background = frozenset(background)
         return model
 
     @classmethod
-    def _fit(cls, crops, labels, names, variance, shrinkage) -> FaceModel:
+    def _fit(cls, crops, labels, names, variance, shrinkage, features) -> FaceModel:
         """PCA keeping ``variance`` of the variance (at most N - C components, so that the
         within-person covariance has the samples it needs), the class statistics, and with
         MIN_PEOPLE_DISCRIMINANT people or more Fisher's C - 1 discriminant directions."""
@@ -220,7 +263,7 @@ class FaceModel:
         if n_cls < 1 or n < n_cls + 1:
             raise VegError(f"faces: {n} enrolled faces of {n_cls} people are too few "
                            "(at least one more face than people)")
-        x = _features(virtual_samples(crops))
+        x = _features(virtual_samples(crops), features)
         labels = np.tile(labels, len(x) // n)
         n = len(x)
         mean, vecs, vals = _pca(x)
@@ -237,7 +280,8 @@ class FaceModel:
         sw += 1e-6 * np.trace(sw) / k * np.eye(k)
         cohort = int(present.sum()) >= MIN_PEOPLE_DISCRIMINANT
         if not cohort:
-            return cls(mean.ravel(), basis, cm, np.linalg.inv(sw), math.inf, list(names))
+            return cls(mean.ravel(), basis, cm, np.linalg.inv(sw), math.inf, list(names),
+                       features=features)
         # Fisherfaces (Belhumeur, Hespanha & Kriegman 1997): whiten the within-person
         # covariance, keep the C - 1 directions the people's means spread along; in them the
         # Mahalanobis distance is Euclidean. The PCA noise directions that whitening would
@@ -249,11 +293,11 @@ class FaceModel:
         t = whiten @ vt[:int(present.sum()) - 1].T
         cm_t = np.where(present[:, None], np.nan_to_num(cm, posinf=0.0) @ t, np.inf)
         return cls(mean.ravel(), (basis.T @ t).T.astype(np.float32), cm_t, np.eye(t.shape[1]),
-                   math.inf, list(names), cohort=True)
+                   math.inf, list(names), cohort=True, features=features)
 
     @classmethod
     def _calibrate(cls, crops, labels, names, variance, shrinkage, target_fp, folds,
-                   cohort) -> float:
+                   cohort, features) -> float:
         """Rejection-score threshold that accepts ``target_fp`` of impostors: each enrolled
         person in turn is left out of a model fitted on the others, and their faces' scores
         against the remaining people are what an unknown face would give. With one person
@@ -269,18 +313,19 @@ class FaceModel:
                     continue
                 keep = np.unique(rest)  # the model fitted on the others knows only them
                 remap = np.searchsorted(keep, rest)
-                m = cls._fit(crops[~out], remap, [names[i] for i in keep], variance, shrinkage)
+                m = cls._fit(crops[~out], remap, [names[i] for i in keep], variance, shrinkage,
+                             features)
                 d2 = m._d2(m.project(crops[out]), m.class_means)
                 impostor += _scores(d2, cohort).tolist()
             if impostor:
-                return float(np.quantile(impostor, target_fp))
+                return float(np.quantile(impostor, target_fp * LOO_QUANTILE_PER_FP))
         fold = np.arange(len(labels)) % folds
         genuine = []
         for f in range(folds):
             test, train = fold == f, fold != f
             if not test.any() or train.sum() < 2:
                 continue
-            m = cls._fit(crops[train], labels[train], names, variance, shrinkage)
+            m = cls._fit(crops[train], labels[train], names, variance, shrinkage, features)
             d2 = m._d2(m.project(crops[test]), m.class_means)
             g = d2[np.arange(test.sum()), labels[test]]
             genuine += g[np.isfinite(g)].tolist()
@@ -294,7 +339,7 @@ class FaceModel:
 
     def project(self, crops: np.ndarray) -> np.ndarray:
         """Model-space coordinates of (N, CROP_PX, CROP_PX) crops."""
-        return (_features(crops) - self.mean) @ self.basis.T
+        return (_features(crops, self.features) - self.mean) @ self.basis.T
 
     def nearest(self, crops: np.ndarray) -> np.ndarray:
         """Index of the nearest enrolled person per crop (no rejection: closed set)."""

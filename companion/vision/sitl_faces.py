@@ -73,17 +73,23 @@ def _texture(gray: np.ndarray, name: str) -> Path:
 
 def evaluate_in_flight(faces_dir: Path, watched: int = 10, background: int = 10,
                        strangers: int = 10, enroll: int = 5, width: int = 640,
-                       height: int = 480) -> dict[str, float]:
+                       height: int = 480, features: str | None = None) -> dict[str, float]:
     """Enrol, render, run the pipeline; returns flat metrics per distance (see the module
     notes): ``d{cm}_person_found`` (the detector found the person), ``d{cm}_face_found``
     (a face was found in the person's crop and matched against the enrolled people),
     ``d{cm}_named_correct`` (of the watched people's test frames), ``d{cm}_named_wrong``
     (named as another), ``d{cm}_strangers_named`` (of the strangers' frames), each a
-    fraction; ``ms_per_frame``."""
+    fraction; ``ms_per_frame``. ``features``: the face model's (default: faces.DEFAULT_FEATURES)."""
     import pybullet as pb
 
     from companion.vision.detector import DEFAULT_MODEL, Detector
-    from companion.vision.faces import FaceAligner, FaceModel, image_files, read_gray
+    from companion.vision.faces import (
+        DEFAULT_FEATURES,
+        FaceAligner,
+        FaceModel,
+        image_files,
+        read_gray,
+    )
     from companion.vision.pipeline import CameraPose, VisionPipeline
     from sitl.camera import camera_pose_ned, render
     from sitl.rigid_body import quat_from_euler
@@ -112,7 +118,8 @@ def evaluate_in_flight(faces_dir: Path, watched: int = 10, background: int = 10,
     for folder in people[watched + background:watched + background + strangers]:
         tests += [(None, f) for f in image_files(folder)[:STRANGER_IMAGES]]
     model = FaceModel.fit(np.array(crops), np.array(labels), names,
-                          background=frozenset(names[watched:]))
+                          background=frozenset(names[watched:]),
+                          features=features or DEFAULT_FEATURES)
     client, face_body, cam = _scene(width, height)
     pipe = VisionPipeline(Detector.load(DEFAULT_MODEL), cam.K, faces=model)
     m: dict[str, float] = {"watched_people": watched, "background_people": background,

@@ -11,6 +11,7 @@ from companion.vision.data import shared_data
 from companion.vision.facedb import FORMAT_VERSION, FaceDB, crops_from_folder
 from companion.vision.faces import (
     CROP_PX,
+    FEATURE_KINDS,
     FaceAligner,
     FaceModel,
     _pca,
@@ -62,11 +63,13 @@ def _orl(people, per_person):
 
 
 @needs_orl
-def test_eigenfaces_recognise_enrolled_people_and_reject_most_strangers():
+@pytest.mark.parametrize("features", FEATURE_KINDS)
+def test_eigenfaces_recognise_enrolled_people_and_reject_most_strangers(features):
     known = [f"s{i}" for i in range(1, 11)]
     x, y = _orl(known, 10)
     enrol = np.arange(len(y)) % 10 < 5  # images 1-5 enrolled, 6-10 tested
-    model = FaceModel.fit(x[enrol], y[enrol], known)
+    model = FaceModel.fit(x[enrol], y[enrol], known, features=features)
+    assert model.features == features
     answers = model.identify(x[~enrol])
     right = sum(who == known[c] for (who, *_), c in zip(answers, y[~enrol], strict=True))
     assert right / len(answers) >= 0.5  # generous: veg faces eval measures it (open set)
@@ -97,6 +100,12 @@ def test_pca_matches_the_covariance_eigendecomposition(n):
     assert np.allclose(vals, ref, rtol=1e-4)
     assert np.allclose(vecs @ vecs.T, np.eye(len(vals)), atol=1e-4)  # orthonormal rows
     assert np.allclose(c @ vecs[0], vals[0] * vecs[0], rtol=1e-3, atol=1e-3)
+
+
+def test_an_unknown_feature_kind_is_refused_by_name():
+    crops = np.random.default_rng(0).integers(0, 255, (4, CROP_PX, CROP_PX), dtype=np.uint8)
+    with pytest.raises(VegError, match=r"features 'lbp' unknown.*hog, pixels"):
+        FaceModel.fit(crops, np.array([0, 0, 1, 1]), ["ann", "bob"], features="lbp")
 
 
 def test_too_few_faces_are_refused():
