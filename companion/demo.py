@@ -104,7 +104,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     (companion.vision.facedb.DEFAULT_DB) when it holds anyone, else no face stage.
     """
     from companion.fdi.component import FdiComponent
-    from companion.fdi.emergency import LandingZone, navigator_planner
+    from companion.fdi.emergency import LandingZone, navigator_planner, navigator_spot_check
     from companion.fdi.model import RotorModel
     from companion.link.framing import Codec, FrameScanner
     from companion.mission.client import upload_exchange
@@ -182,6 +182,8 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
             data = vis_codec.pack(msg)
             bridge.gcs_write(data)
             tlog.feed("vision", sim.t_us, data)
+            if msg.get_type() == "VEG_DETECTION":  # as the router gives it to nav (191)
+                fdi.note_detection(sim.t_s, msg)
 
         console.print(f"  faces: {faces_text}")
         camera = DemoCamera(sim, run_dir, vision_out, mission.surveillance, faces=faces)
@@ -220,6 +222,7 @@ def run(seed: int = 0, gcs: str = "udpout:127.0.0.1:14550", speed: float = math.
     fdi = FdiComponent(RotorModel.from_airframe(sim.af),
                        zones=[LandingZone(z.name, z.n, z.e) for z in mission.landing_zones],
                        planner=navigator_planner(navigator),
+                       spot_check=navigator_spot_check(navigator),
                        on_fault=lambda rep: executor.abort(rep.describe()))
     flight = MappedFlight(sim, executor, navigator, seed, fdi=fdi, truth_map=nav == "mocap")
     vio = None

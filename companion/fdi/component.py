@@ -30,11 +30,15 @@ import numpy as np
 from companion.fdi.detector import ModelFdi, ModelFdiConfig
 from companion.fdi.emergency import (
     HERE,
+    SIDESTEP_MAX_M,
     EmergencyConfig,
     EmergencyLanding,
     LandingZone,
     RoutePlanner,
+    SpotCheck,
+    ZoneChoice,
     choose_zone,
+    clear_touchdown,
     stopping_point,
     straight_route,
     thrust_to_weight,
@@ -58,7 +62,8 @@ class FdiComponent:
                  on_fault: Callable[[FaultReport], None] | None = None,
                  system_id: int = 1, component_id: int = 191, status_hz: float = 5.0,
                  motor_loss_from: float = 0.5,
-                 zones_provider: Callable[[], Sequence[LandingZone]] | None = None) -> None:
+                 zones_provider: Callable[[], Sequence[LandingZone]] | None = None,
+                 spot_check: SpotCheck | None = None, object_memory_s: float = 120.0) -> None:
         self.model = model
         self.detector = ModelFdi(model, config)
         self.collator = FcSampleCollator()
@@ -86,15 +91,21 @@ class FdiComponent:
         self._want_offboard_s: float | None = None
         self._land_cmd_s: float | None = None  # next NAV_LAND send (None: not yet / acked)
         self._land_acked = False
+        # where the camera placed objects (VEG_DETECTION): key -> (north, east, time seen)
+        self.objects: dict[tuple, tuple[float, float, float]] = {}
+        self.object_memory_s = object_memory_s
+        self.spot_check = spot_check  # may a touchdown in place move to a candidate?
 
     def step(self, now_s: float, inbox: Sequence[Any]) -> list[Any]:
         """Run the detector on what the FC sent; report, command and steer."""
         out: list[Any] = []
         new: list[FaultReport] = []
         for msg in inbox:
+            kind = msg.get_type()
+            if kind == "VEG_DETECTION":
+                self.note_detection(now_s, msg)
             if msg.get_srcComponent() != FC_COMPONENT_ID:
                 continue
-            kind = msg.get_type()
             if kind == "LOCAL_POSITION_NED":
                 self._pos = np.array([msg.x, msg.y, msg.z])
                 self._vel = np.array([msg.vx, msg.vy, msg.vz])
@@ -141,6 +152,42 @@ class FdiComponent:
                 *map(float, vel), 0, 0, 0, 0, 0))
         return out
 
+    def note_detection(self, now_s: float, msg: Any) -> None:
+        """Keep where a VEG_DETECTION is on the ground (by track; untracked: by place). Also
+        fed by step() with what its inbox holds (the vision component on the router)."""
+        n, e = float(msg.x), float(msg.y)
+        if not (np.isfinite(n) and np.isfinite(e)):
+            return
+        key = ((msg.get_srcComponent(), msg.track_id) if msg.track_id
+               else ("at", round(n, 1), round(e, 1)))
+        self.objects[key] = (n, e, now_s)
+
+    def objects_ne(self, now_s: float) -> np.ndarray:
+        """(k, 2) north, east of the objects seen in the last ``object_memory_s``."""
+        recent = [(n, e) for n, e, t in self.objects.values()
+                  if now_s - t <= self.object_memory_s]
+        return np.array(recent, dtype=float).reshape(-1, 2)
+
+    def _clear_of_objects(self, now_s: float, choice: ZoneChoice, origin: np.ndarray,
+                          twr: float) -> ZoneChoice:
+        """With no zone to reach, the touchdown in place moved off the objects the camera
+        saw (emergency.clear_touchdown), within what the descent allows; unchanged if it is
+        clear already or no clear point is in reach."""
+        objs = self.objects_ne(now_s)
+        if choice.zone.name != HERE or not len(objs):
+            return choice
+        cfg = self.emergency_cfg
+        speed = cfg.cruise_speed_total_m_s if twr < 1.5 else cfg.cruise_speed_partial_m_s
+        reach = (SIDESTEP_MAX_M if twr >= cfg.hold_margin  # as choose_zone's feasibility
+                 else max(0.0, -float(origin[2])) / cfg.descent_speed_m_s * speed)
+        here = np.asarray(origin[:2], dtype=float)
+        spot = clear_touchdown(here, objs, reach, spot_ok=self.spot_check)
+        if spot is None or np.array_equal(spot, here):
+            return choice
+        d = float(np.linalg.norm(spot - here))
+        return ZoneChoice(LandingZone(HERE, float(spot[0]), float(spot[1])),
+                          np.array([here, spot]), d, d, True, choice.ranking)
+
     def _on_fault(self, now_s: float, rep: FaultReport) -> list[Any]:
         self.reports.append(rep)
         self.report_times_s.append(now_s)
@@ -171,10 +218,12 @@ class FdiComponent:
         if self.zones and self._pos is not None and first:
             origin = stopping_point(self._pos, self._vel, self.emergency_cfg)
             choice = choose_zone(self.zones, origin, twr, self.emergency_cfg, self.planner)
+            choice = self._clear_of_objects(now_s, choice, origin, twr)
             self.landing = EmergencyLanding(choice, self._pos, now_s, twr, self.emergency_cfg,
                                             self._vel)
             what = (f"landing at zone {choice.zone.name}, {choice.route_m:.1f} m"
-                    if choice.zone.name != HERE else "no zone reachable, landing here")
+                    if choice.zone.name != HERE else "no zone reachable, landing here"
+                    if choice.route_m == 0.0 else f"no zone, landing {choice.route_m:.1f} m aside")
             out.append(self._mav.MAVLink_statustext_message(
                 MAV_SEVERITY_CRITICAL, f"FDI: {loss:.0%} loss, {what}"[:50].encode(), 0, 0))
         elif not self.zones and first:

@@ -93,6 +93,71 @@ def navigator_planner(navigator, clearance_m: float = EMERGENCY_CLEARANCE_M) -> 
     return plan
 
 
+#: centre-to-centre distance a touchdown keeps from an object the camera has placed: the
+#: airframe reaches 0.23 m from its centre and a person or a backpack ~0.3 m from theirs; the
+#: camera's ground position is off by ~0.4 m (``veg demo``: objects' position error 0.41 m
+#: mean) and a three-rotor descent, spinning, lands ~0.4 m from its target (0.44 m there)
+OBJECT_CLEARANCE_M = 1.2
+#: how far a touchdown in place may move when the thrust left can hold altitude: a sidestep
+#: along a straight line, not a flight (that is what the zones are for)
+SIDESTEP_MAX_M = 2.0
+
+#: start (n, e), touchdown candidate (n, e) -> may the vehicle move there and land?
+SpotCheck = Callable[[np.ndarray, np.ndarray], bool]
+
+
+def navigator_spot_check(navigator, clearance_m: float = EMERGENCY_CLEARANCE_M) -> SpotCheck:
+    """A :data:`SpotCheck` on a :class:`companion.mapping.navigator.Navigator`'s map: the
+    candidate's cell is seen free with ``clearance_m`` to the nearest wall or unseen cell
+    (as the emergency route keeps: a crippled vehicle must not discover a wall), and the
+    straight line to it crosses no occupied cell."""
+    cache: dict[str, tuple[int, np.ndarray]] = {}
+
+    def ok(start: np.ndarray, spot: np.ndarray) -> bool:
+        grid = navigator.grid
+        version, dist = cache.get("d", (-1, None))
+        if version != navigator.map_version:  # one distance transform per map
+            dist = grid.clearance_m(unknown_is_free=False)
+            cache["d"] = (navigator.map_version, dist)
+        r, c = grid.cell(float(spot[0]), float(spot[1]))
+        return (grid.inside(r, c) and dist[r, c] >= clearance_m
+                and not grid.line_occupied(tuple(start), tuple(spot)))
+
+    return ok
+
+
+def clear_touchdown(here: np.ndarray, objects_ne: np.ndarray, reach_m: float,
+                    clearance_m: float = OBJECT_CLEARANCE_M, spot_ok: SpotCheck | None = None,
+                    step_m: float = 0.1) -> np.ndarray | None:
+    """Where to land instead of ``here`` (n, e) when there is no zone to reach: ``here``
+    itself when it is at least ``clearance_m`` from every object in ``objects_ne`` (k, 2: what
+    the camera placed on the ground; a crippled vehicle coming down in place must not come
+    down on a person or a bag the map, built from walls, does not hold); else the nearest
+    point, on rings ``step_m`` apart out to ``reach_m``, that is clear of them and that
+    ``spot_ok`` allows, the one farthest from the objects on its ring; None when none is."""
+    here = np.asarray(here, dtype=float)[:2]
+    objs = np.asarray(objects_ne, dtype=float).reshape(-1, 2)
+    if not len(objs):
+        return here
+
+    def margin(pts: np.ndarray) -> np.ndarray:
+        return np.min(np.linalg.norm(pts[:, None, :] - objs[None], axis=2), axis=1)
+
+    if margin(here[None])[0] >= clearance_m:
+        return here
+    for r in np.arange(step_m, reach_m + 1e-9, step_m):
+        k = max(8, math.ceil(2 * math.pi * r / step_m))
+        a = np.arange(k) * (2 * math.pi / k)
+        ring = here + r * np.column_stack([np.cos(a), np.sin(a)])
+        m = margin(ring)
+        for i in np.argsort(-m, kind="stable"):
+            if m[i] < clearance_m:
+                break
+            if spot_ok is None or spot_ok(here, ring[i]):
+                return ring[i]
+    return None
+
+
 def _length(route: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(route, axis=0), axis=1).sum())
 

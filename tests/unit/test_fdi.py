@@ -15,11 +15,14 @@ from companion.fdi.detector import ModelFdi
 from companion.fdi.emergency import (
     EMERGENCY_CLEARANCE_M,
     HERE,
+    OBJECT_CLEARANCE_M,
     EmergencyConfig,
     EmergencyLanding,
     LandingZone,
     choose_zone,
+    clear_touchdown,
     navigator_planner,
+    navigator_spot_check,
     thrust_to_weight,
 )
 from companion.fdi.model import RPM_TO_RAD_S, RotorModel
@@ -257,3 +260,68 @@ def test_emergency_routes_keep_clear_of_walls_and_out_of_unseen_space():
     # a zone in space nobody has seen is no emergency target, even on an open map
     assert nav.route(start, np.array([1.0, 5.5])) is not None
     assert plan(start, np.array([1.0, 5.5])) is None
+
+
+def test_a_touchdown_in_place_moves_off_the_objects_seen_and_only_where_it_may():
+    here = np.array([2.0, 2.0])
+    assert clear_touchdown(here, np.zeros((0, 2)), 1.0).tolist() == here.tolist()  # stays
+    assert clear_touchdown(here, [[5.0, 5.0]], 1.0).tolist() == here.tolist()  # far: stays
+    bag = np.array([[2.1, 2.0]])  # just north of the touchdown
+    spot = clear_touchdown(here, bag, 2.0)
+    assert np.linalg.norm(spot - bag[0]) >= OBJECT_CLEARANCE_M - 1e-9
+    assert np.linalg.norm(spot - here) < OBJECT_CLEARANCE_M  # the nearest clear ring
+    assert spot[0] < here[0]  # away from the bag, not round it
+    # a check that refuses the south (a wall there): the spot moves to where it may
+    east_only = clear_touchdown(here, bag, 2.0, spot_ok=lambda start, p: p[1] > 2.5)
+    assert east_only[1] > 2.5 and np.linalg.norm(east_only - bag[0]) >= OBJECT_CLEARANCE_M
+    assert clear_touchdown(here, bag, 0.5) is None  # nothing clear within reach
+    assert clear_touchdown(here, bag, 2.0, spot_ok=lambda start, p: False) is None
+
+
+def test_the_spot_check_wants_seen_free_ground_clear_of_walls_on_a_free_line():
+    from companion.mapping.grid import GridSpec, OccupancyGrid
+    from companion.mapping.navigator import Navigator
+
+    grid = OccupancyGrid(GridSpec(origin_ne=(0.0, 0.0), size_m=(6.0, 6.0)))
+    grid.logodds[:, :45] = -1.0  # seen free up to 4.5 m east, never seen beyond
+    grid.logodds[29:31, 0:30] = 3.0  # a wall at n = 3 m from the west edge to 3 m east
+    ok = navigator_spot_check(Navigator(grid, require_seen=False))
+    here = np.array([2.0, 1.0])
+    assert ok(here, np.array([1.5, 1.5]))
+    assert not ok(here, np.array([2.7, 1.0]))  # 0.3 m from the wall
+    assert not ok(here, np.array([2.0, 4.3]))  # 0.2 m from space nobody has seen
+    assert not ok(here, np.array([4.0, 1.0]))  # free and clear, but behind the wall
+    assert not ok(here, np.array([9.0, 1.0]))  # off the map
+
+
+def _detection(mav, n, e, track):
+    msg = mav.MAVLink_veg_detection_message(0, 1, 2, track, 0.9, 0, 0, 0.1, 0.1, n, e, 0.0)
+    msg.pack(mav.MAVLink(None, 1, 100))  # as the vision component sends it
+    return msg
+
+
+def test_the_fdi_lands_in_place_off_the_objects_the_camera_placed():
+    from companion.fdi.component import FdiComponent
+    from companion.fdi.emergency import ZoneChoice
+
+    fdi = FdiComponent(MODEL, object_memory_s=60.0)
+    mav = fdi._mav
+    fdi.step(1.0, [_detection(mav, 3.1, 2.0, 7), _detection(mav, 3.2, 2.0, 7),  # one track
+                   _detection(mav, math.nan, 0.0, 8),  # no ground position: ignored
+                   _detection(mav, 9.0, 9.0, 0)])  # untracked: kept by place
+    assert sorted(map(tuple, fdi.objects_ne(1.0).tolist())) == [(3.2, 2.0), (9.0, 9.0)]
+    assert fdi.objects_ne(70.0).shape == (0, 2)  # forgotten after object_memory_s
+    here = np.array([3.0, 2.0, -1.2])
+    in_place = ZoneChoice(LandingZone(HERE, 3.0, 2.0), np.array([here[:2]] * 2), 0.0, 0.0,
+                          False, [])
+    moved = fdi._clear_of_objects(2.0, in_place, here, 1.3)  # can hold: a sidestep
+    assert moved.zone.name == HERE and moved.route_m > 0.0
+    spot = np.array([moved.zone.north_m, moved.zone.east_m])
+    assert np.linalg.norm(spot - [3.2, 2.0]) >= OBJECT_CLEARANCE_M - 1e-9
+    assert moved.route[0].tolist() == [3.0, 2.0] and moved.route[-1].tolist() == spot.tolist()
+    # sinking (thrust/weight under the hold margin) from 0.2 m: no reach, stays in place
+    low = np.array([3.0, 2.0, -0.2])
+    assert fdi._clear_of_objects(2.0, in_place, low, 1.0) is in_place
+    zone = ZoneChoice(LandingZone("pad", 0.0, 0.0), np.array([here[:2], [0.0, 0.0]]), 3.6,
+                      3.6, True, [])
+    assert fdi._clear_of_objects(2.0, zone, here, 1.3) is zone  # a zone: its own business
