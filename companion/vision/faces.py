@@ -85,16 +85,22 @@ def to_gray(image: np.ndarray) -> np.ndarray:
 class FaceAligner:
     """Haar face detection and the normalised, equalised crop."""
 
-    def __init__(self, border_px: int = 20, min_face_px: int = 30) -> None:
+    def __init__(self, border_px: int = 20, min_face_px: int = 30,
+                 scale_factor: float = 1.1) -> None:
         self.face = _cascade("haarcascade_frontalface_default.xml")
         self.border_px = border_px
         self.min_face_px = min_face_px
+        # the cascade's scale step. 1.2 found all 300 ORL faces as 1.1 does, in 3.9 ms a face
+        # against 7.1, and named as many (0.971 at 1.6 %, seed 0), but in flight (SITL, HOG)
+        # it found 91 / 47 % of the faces at 2.5 / 4 m against 97 / 63 % (named 76 / 22 %
+        # against 84 / 26 %): the small faces fall between its coarser steps
+        self.scale_factor = scale_factor
 
     def detect(self, gray: np.ndarray) -> list[tuple[int, int, int, int]]:
         """Face boxes (x, y, w, h) in ``gray``'s pixels, largest first."""
         b = self.border_px
         padded = cv2.copyMakeBorder(gray, b, b, b, b, cv2.BORDER_REPLICATE)
-        found = self.face.detectMultiScale(padded, 1.1, 3,
+        found = self.face.detectMultiScale(padded, self.scale_factor, 3,
                                            minSize=(self.min_face_px, self.min_face_px))
         boxes = [(int(x) - b, int(y) - b, int(w), int(h)) for x, y, w, h in found]
         return sorted(boxes, key=lambda r: -r[2] * r[3])
