@@ -136,12 +136,13 @@ VIRTUAL_WARPS = ((-4, -4, 0, 1.0), (-4, 4, 0, 1.0), (4, -4, 0, 1.0), (4, 4, 0, 1
                  (0, 0, -6, 1.0), (0, 0, 6, 1.0), (0, 0, 0, 0.94), (0, 0, 0, 1.06))
 MIN_PEOPLE_DISCRIMINANT = 3  # Fisher's subspace and the cohort score need this many people
 # Below this many people the leave-one-person-out threshold rests on too few strangers:
-# ORL, people s1..sN enrolled with 5 images, s21..s30 as strangers: 3 people 31 % false
-# positives, 5: 8 %, 8: 16 %, 12: 9 % (20 people, ``veg faces eval``: 2.9 %).
+# ORL, people s1..sN enrolled with 5 images, s21..s30 (100 faces) as strangers, HOG: 3
+# people 5 % false positives, 5: 4 %, 8: 12 %, 12: 8 %, 20: 6 % (pixels: 28, 8, 14, 8, 9 %;
+# s21 looks like s12); over ``veg faces eval``'s random splits of 20 people: 1.7 %.
 FEW_PEOPLE_FOR_CALIBRATION = 20
 # Background people (enrolled, never named) fix that: 1-5 people on the watch list with 5-19
-# ORL people as background named none of the 100 strangers s21..s30 (and 20-92 % of the
-# watched people's test faces: fewest with one person watched).
+# ORL people as background (s1..s20) named 0-1 % of the 100 strangers s21..s30, and 96-100 %
+# of the watched people's other faces (HOG; pixels: 0-1 % and 40-100 %).
 ENOUGH_BACKGROUND_PEOPLE = 10
 
 
