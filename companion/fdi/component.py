@@ -49,6 +49,7 @@ from companion.fdi.status import FaultReport, FdiState
 from companion.link import dialect
 
 MAV_SEVERITY_CRITICAL = 2
+MAX_OBJECTS = 256  # object sightings kept before the ones past object_memory_s are dropped
 POS_VEL_MASK = 0b0000_1101_1100_0000  # position + velocity, no acceleration, no yaw (free)
 
 
@@ -161,6 +162,9 @@ class FdiComponent:
         key = ((msg.get_srcComponent(), msg.track_id) if msg.track_id
                else ("at", round(n, 1), round(e, 1)))
         self.objects[key] = (n, e, now_s)
+        if len(self.objects) > MAX_OBJECTS:  # a long flight's tracks: forget the old ones
+            self.objects = {k: v for k, v in self.objects.items()
+                            if now_s - v[2] <= self.object_memory_s}
 
     def objects_ne(self, now_s: float) -> np.ndarray:
         """(k, 2) north, east of the objects seen in the last ``object_memory_s``."""

@@ -311,6 +311,10 @@ def test_the_fdi_lands_in_place_off_the_objects_the_camera_placed():
                    _detection(mav, 9.0, 9.0, 0)])  # untracked: kept by place
     assert sorted(map(tuple, fdi.objects_ne(1.0).tolist())) == [(3.2, 2.0), (9.0, 9.0)]
     assert fdi.objects_ne(70.0).shape == (0, 2)  # forgotten after object_memory_s
+    many = FdiComponent(MODEL, object_memory_s=10.0)
+    for k in range(1, 400):  # a long flight: one new track a second
+        many.note_detection(float(k), _detection(mav, 0.0, float(k), k))
+    assert len(many.objects) <= 256 and len(many.objects_ne(399.0)) == 11
     here = np.array([3.0, 2.0, -1.2])
     in_place = ZoneChoice(LandingZone(HERE, 3.0, 2.0), np.array([here[:2]] * 2), 0.0, 0.0,
                           False, [])
