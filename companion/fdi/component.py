@@ -39,6 +39,7 @@ from companion.fdi.emergency import (
     ZoneChoice,
     choose_zone,
     clear_touchdown,
+    reach_m,
     stopping_point,
     straight_route,
     thrust_to_weight,
@@ -180,10 +181,7 @@ class FdiComponent:
         objs = self.objects_ne(now_s)
         if choice.zone.name != HERE or not len(objs):
             return choice
-        cfg = self.emergency_cfg
-        speed = cfg.cruise_speed_total_m_s if twr < 1.5 else cfg.cruise_speed_partial_m_s
-        reach = (SIDESTEP_MAX_M if twr >= cfg.hold_margin  # as choose_zone's feasibility
-                 else max(0.0, -float(origin[2])) / cfg.descent_speed_m_s * speed)
+        reach = reach_m(self.emergency_cfg, twr, -float(origin[2]), SIDESTEP_MAX_M)
         here = np.asarray(origin[:2], dtype=float)
         spot = clear_touchdown(here, objs, reach, spot_ok=self.spot_check)
         if spot is None or np.array_equal(spot, here):
@@ -225,9 +223,12 @@ class FdiComponent:
             choice = self._clear_of_objects(now_s, choice, origin, twr)
             self.landing = EmergencyLanding(choice, self._pos, now_s, twr, self.emergency_cfg,
                                             self._vel)
-            what = (f"landing at zone {choice.zone.name}, {choice.route_m:.1f} m"
-                    if choice.zone.name != HERE else "no zone reachable, landing here"
-                    if choice.route_m == 0.0 else f"no zone, landing {choice.route_m:.1f} m aside")
+            if choice.zone.name != HERE:
+                what = f"landing at zone {choice.zone.name}, {choice.route_m:.1f} m"
+            elif choice.route_m == 0.0:
+                what = "no zone reachable, landing here"
+            else:  # moved off the objects the camera saw
+                what = f"no zone, landing {choice.route_m:.1f} m aside"
             out.append(self._mav.MAVLink_statustext_message(
                 MAV_SEVERITY_CRITICAL, f"FDI: {loss:.0%} loss, {what}"[:50].encode(), 0, 0))
         elif not self.zones and first:

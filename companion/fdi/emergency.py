@@ -71,6 +71,19 @@ def thrust_to_weight(model: RotorModel, motor: int, loss: float) -> float:
     return (2 * t_max + 2 * (1 - loss) * t_max) / (model.mass_kg * 9.81)
 
 
+def cruise_speed_m_s(cfg: EmergencyConfig, twr: float) -> float:
+    """The route's speed with thrust/weight ``twr`` left (reduced after a total loss)."""
+    return cfg.cruise_speed_total_m_s if twr < 1.5 else cfg.cruise_speed_partial_m_s
+
+
+def reach_m(cfg: EmergencyConfig, twr: float, altitude_m: float, holding_m: float) -> float:
+    """How far the vehicle can still go: ``holding_m`` when the thrust left holds altitude
+    with the margin, else what it covers at the cruise speed while it sinks to the ground."""
+    if twr >= cfg.hold_margin:
+        return holding_m
+    return max(0.0, altitude_m) / cfg.descent_speed_m_s * cruise_speed_m_s(cfg, twr)
+
+
 def straight_route(start: np.ndarray, goal: np.ndarray) -> np.ndarray:
     """The planner for open ground: a straight line."""
     return np.array([start, goal], dtype=float)
@@ -182,8 +195,7 @@ def choose_zone(zones: list[LandingZone], pos_ned: np.ndarray, twr: float,
     if cfg.policy not in POLICIES:
         raise VegError(f"emergency: unknown policy {cfg.policy!r}; valid: {', '.join(POLICIES)}")
     here = np.asarray(pos_ned[:2], dtype=float)
-    altitude = max(0.0, -float(pos_ned[2]))
-    speed = cfg.cruise_speed_total_m_s if twr < 1.5 else cfg.cruise_speed_partial_m_s
+    reach = reach_m(cfg, twr, -float(pos_ned[2]), cfg.max_range_m)
     options = []
     for z in zones:
         goal = np.array([z.north_m, z.east_m])
@@ -193,10 +205,7 @@ def choose_zone(zones: list[LandingZone], pos_ned: np.ndarray, twr: float,
         else:
             route = planner(here, goal)
             length = _length(route) if route is not None else math.inf
-        if twr >= cfg.hold_margin:
-            feasible = length <= cfg.max_range_m
-        else:  # sinking all the way: the ground comes first unless the zone is close
-            feasible = length <= altitude / cfg.descent_speed_m_s * speed
+        feasible = length <= reach  # sinking: the ground comes first unless the zone is close
         options.append((z, route, length, euclid, feasible))
     key = 3 if cfg.policy == "nearest" else 2
     ranked = sorted(options, key=lambda o: (not o[4] and cfg.policy != "nearest", o[key]))
@@ -242,8 +251,7 @@ class EmergencyLanding:
         self.total_m = float(self.seg.sum())
         self.z0 = float(start_ned[2])
         self.t0 = t0_s
-        self.speed = (self.cfg.cruise_speed_total_m_s if twr < 1.5
-                      else self.cfg.cruise_speed_partial_m_s)
+        self.speed = cruise_speed_m_s(self.cfg, twr)
         a, v = self.cfg.accel_m_s2, self.speed
         # trapezoidal speed profile along the route
         self.t_ramp = v / a
