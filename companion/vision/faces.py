@@ -1,6 +1,6 @@
-"""Face recognition: Haar detection -> aligned 128 x 128 crop -> PCA eigenfaces (+ Fisher's
-discriminant) -> Mahalanobis distance to each enrolled person, with a calibrated
-unknown-rejection threshold.
+"""Face recognition: Haar detection -> aligned 128 x 128 crop -> HOG features (or the pixels:
+eigenfaces) -> PCA (+ Fisher's discriminant) -> Mahalanobis distance to each enrolled person,
+with a calibrated unknown-rejection threshold.
 
 * Detection: OpenCV's Haar frontal-face cascade (Viola & Jones 2001) on the grey image with a
   replicated border (a face that fills its image, as in a tight crop, leaves the cascade no
@@ -31,8 +31,9 @@ unknown-rejection threshold.
   with the 32 x 32 pixels, virtual samples, Fisher's subspace and the cohort score
   89.0 % / 2.9 % / 98.5 % (threshold at the full LOO quantile); the oracle threshold (chosen
   on the strangers) could not do better than 89 % at 2 %, so the features were the limit.
-  HOG unsigned 96.7 % / 1.6 % / 99.0 % (seed 0; 2 % false positives: 97.2 % at best),
-  signed 97.3 % / 1.7 % / 99.6 % (seed 0, LOO_QUANTILE_PER_FP), and over seeds 0-7 (80
+  HOG unsigned 96.7 % / 1.6 % / 99.0 % (seed 0, the full quantile; 2 % false positives:
+  97.2 % at best), signed 97.3 % / 1.7 % / 99.6 % (seed 0, LOO_QUANTILE_PER_FP; the pixels
+  with it 86.2 % / 2.2 % / 98.5 %), and over seeds 0-7 (80
   splits) 96.9 % / 2.5 %: seeds 4-7, not used to choose anything, gave 97.1 % / 3.0 %,
   most of it one pair of look-alike people (ORL s12 taken for s21 in 38 of 121 false
   positives). Mirror images, kept with the pixels model, raised the false positives to
