@@ -94,7 +94,8 @@ class FaceAligner:
         # the cascade's scale step. 1.2 found all 300 ORL faces as 1.1 does, in 3.9 ms a face
         # against 7.1, and named as many (0.971 at 1.6 %, seed 0), but in flight (SITL, HOG)
         # it found 91 / 47 % of the faces at 2.5 / 4 m against 97 / 63 % (named 76 / 22 %
-        # against 84 / 26 %): the small faces fall between its coarser steps
+        # against 84 / 26 %): the small faces fall between its coarser steps; nor did it find
+        # scikit-image's astronaut (tests/unit/test_faces.py)
         self.scale_factor = scale_factor
 
     def detect(self, gray: np.ndarray) -> list[tuple[int, int, int, int]]:
