@@ -171,19 +171,24 @@ def virtual_samples(crops: np.ndarray) -> np.ndarray:
     return np.concatenate(out)
 
 
+def _check_features(kind: str) -> None:
+    """A clear error for a feature kind that is not one of FEATURE_KINDS."""
+    if kind not in FEATURE_KINDS:
+        raise VegError(f"faces: features {kind!r} unknown (one of {', '.join(FEATURE_KINDS)})")
+
+
 def _features(crops: np.ndarray, kind: str = DEFAULT_FEATURES) -> np.ndarray:
     """(N, P) float32 feature vectors of (N, CROP_PX, CROP_PX) crops: ``kind`` "hog" (the
     crop's HOG descriptor) or "pixels" (the crop averaged to FEATURE_PX, P = FEATURE_PX**2)."""
+    _check_features(kind)
     crops = np.asarray(crops)
     if kind == "pixels":
         small = [cv2.resize(x, (FEATURE_PX, FEATURE_PX), interpolation=cv2.INTER_AREA)
                  for x in crops]
         return np.asarray(small, dtype=np.float32).reshape(len(crops), -1)
-    if kind == "hog":
-        win = (HOG_WINDOW_PX, HOG_WINDOW_PX)
-        return np.asarray([_HOG.compute(cv2.resize(x, win, interpolation=cv2.INTER_AREA))
-                           for x in crops], dtype=np.float32).reshape(len(crops), -1)
-    raise VegError(f"faces: features {kind!r} unknown (one of {', '.join(FEATURE_KINDS)})")
+    win = (HOG_WINDOW_PX, HOG_WINDOW_PX)  # "hog"
+    return np.asarray([_HOG.compute(cv2.resize(x, win, interpolation=cv2.INTER_AREA))
+                       for x in crops], dtype=np.float32).reshape(len(crops), -1)
 
 
 def _pca(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -253,9 +258,7 @@ class FaceModel:
         People in ``background`` are modelled and calibrated on like the others, but a face
         nearest to one of them is unknown: enrolling people who are not on the watch list
         gives the threshold the strangers it needs (FEW_PEOPLE_FOR_CALIBRATION)."""
-        if features not in FEATURE_KINDS:
-            raise VegError(f"faces: features {features!r} unknown (one of "
-                           f"{', '.join(FEATURE_KINDS)})")
+        _check_features(features)  # before the calibration's many fits
         model = cls._fit(crops, labels, names, variance, shrinkage, features)
         model.threshold = cls._calibrate(crops, labels, names, variance, shrinkage,
                                          target_fp, folds, model.cohort, features)
