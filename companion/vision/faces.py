@@ -4,7 +4,9 @@ with a calibrated unknown-rejection threshold.
 
 * Detection: OpenCV's Haar frontal-face cascade (Viola & Jones 2001) on the grey image with a
   replicated border (a face that fills its image, as in a tight crop, leaves the cascade no
-  context: 278 of the 300 ORL images were found without a border, 300 with one).
+  context: 278 of the 300 ORL images were found without a border, 300 with one), its
+  pyramid searched coarse to fine (scale step 1.2, then 1.1 where that finds no face:
+  FaceAligner).
 * Alignment: the cascade's box, scaled to the crop (its scale and position normalise the
   face), histogram-equalised (lighting). Eye-based alignment (Haar eye cascade, similarity
   transform onto fixed eye points) was tried and dropped: it found both eyes in 2/3 of the
@@ -84,26 +86,37 @@ def to_gray(image: np.ndarray) -> np.ndarray:
 
 
 class FaceAligner:
-    """Haar face detection and the normalised, equalised crop."""
+    """Haar face detection and the normalised, equalised crop.
+
+    The cascade's image pyramid is searched coarse to fine: at ``scale_factor`` first and,
+    only when that finds no face, again at ``fine_scale_factor`` (None: no second pass).
+    Why: the coarse step (1.2) finds all 300 ORL faces, as 1.1 does, in about half the time
+    (4.5 against 7.1 ms a face on two threads) and names as many (0.971 at 1.6 %, seed 0,
+    against 0.973 at 1.7 %), but alone in flight (SITL, HOG) it found 91 / 47 % of the faces
+    at 2.5 / 4 m against 97 / 63 %: the small faces fall between its steps. With the fine
+    pass where it finds none: 97 / 63 % found, named 98 / 78 / 28 % at 1.5 / 2.5 / 4 m
+    (1.1 alone 96 / 84 / 26 %). The frontalface_alt2 cascade at 1.1 (7.5 ms, 97 % found at
+    4 m) named fewer on ORL (seeds 0-5: 0.967 at 3.2 % against 0.971 at 2.9 %).
+    """
 
     def __init__(self, border_px: int = 20, min_face_px: int = 30,
-                 scale_factor: float = 1.1) -> None:
+                 scale_factor: float = 1.2, fine_scale_factor: float | None = 1.1) -> None:
         self.face = _cascade("haarcascade_frontalface_default.xml")
         self.border_px = border_px
         self.min_face_px = min_face_px
-        # the cascade's scale step. 1.2 found all 300 ORL faces as 1.1 does, in 3.9 ms a face
-        # against 7.1, and named as many (0.971 at 1.6 %, seed 0), but in flight (SITL, HOG)
-        # it found 91 / 47 % of the faces at 2.5 / 4 m against 97 / 63 % (named 76 / 22 %
-        # against 84 / 26 %): the small faces fall between its coarser steps; nor did it find
-        # scikit-image's astronaut (tests/unit/test_faces.py)
         self.scale_factor = scale_factor
+        self.fine_scale_factor = fine_scale_factor
 
     def detect(self, gray: np.ndarray) -> list[tuple[int, int, int, int]]:
         """Face boxes (x, y, w, h) in ``gray``'s pixels, largest first."""
         b = self.border_px
         padded = cv2.copyMakeBorder(gray, b, b, b, b, cv2.BORDER_REPLICATE)
-        found = self.face.detectMultiScale(padded, self.scale_factor, 3,
-                                           minSize=(self.min_face_px, self.min_face_px))
+        found = ()
+        for step in (self.scale_factor, self.fine_scale_factor):
+            if step is None or len(found):
+                break
+            found = self.face.detectMultiScale(padded, step, 3,
+                                               minSize=(self.min_face_px, self.min_face_px))
         boxes = [(int(x) - b, int(y) - b, int(w), int(h)) for x, y, w, h in found]
         return sorted(boxes, key=lambda r: -r[2] * r[3])
 

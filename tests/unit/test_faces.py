@@ -30,13 +30,30 @@ def test_haar_finds_the_astronauts_face_and_none_in_the_cameraman_scene():
 
     aligner = FaceAligner()
     bgr = cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2BGR)
-    boxes = [b for b, _ in aligner.faces(bgr)]
-    # Eileen Collins' face: around x 280-410, y 120-250 in the 512 x 512 image
-    assert any(250 < x + w / 2 < 380 and 150 < y + h / 2 < 230 and w > 80 for x, y, w, h in boxes)
-    crop = aligner.faces(bgr)[0][1]
+    faces = aligner.faces(bgr)
+    # Eileen Collins' face: around x 175-275, y 65-165 in the 512 x 512 image; the largest
+    # box is hers (the background right of her head, the shuttle and the wall, is no face)
+    x, y, w, h = faces[0][0]
+    assert 190 < x + w / 2 < 260 and 80 < y + h / 2 < 150 and 80 < w < 120
+    crop = faces[0][1]
     assert crop.shape == (CROP_PX, CROP_PX) and crop.dtype == np.uint8
     # the cameraman is seen from the side, behind his camera: no frontal face
     assert aligner.faces(skimage.data.camera()) == []
+
+
+def test_haar_searches_at_the_fine_scale_step_only_where_the_coarse_one_finds_no_face():
+    import cv2
+    import skimage.data
+
+    gray = cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2GRAY)
+    small = cv2.resize(gray, (160, 160), interpolation=cv2.INTER_AREA)  # her face ~34 px
+    coarse_only = FaceAligner(fine_scale_factor=None)
+    both = FaceAligner()
+    assert coarse_only.detect(small) == []  # between the 1.2 steps
+    (x, y, w, h), = both.detect(small)
+    assert 55 < x + w / 2 < 85 and 25 < y + h / 2 < 50  # her face, 160 / 512 of its place
+    # where the coarse step finds the face, its boxes are the answer (no second pass)
+    assert both.detect(gray) == coarse_only.detect(gray)
 
 
 def test_bad_images_get_clear_errors(tmp_path):

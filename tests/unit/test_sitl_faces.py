@@ -41,8 +41,8 @@ def test_a_face_image_on_a_simulated_person_is_found_by_the_cascade(tmp_path):
 
     from companion.vision.faces import FaceAligner, to_gray
 
-    # Eileen Collins' face from scikit-image's astronaut (x 280-410, y 100-260)
-    face = cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2GRAY)[90:270, 270:420]
+    # Eileen Collins' face from scikit-image's astronaut (x 175-275, y 65-165) with her hair
+    face = cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2GRAY)[30:200, 145:305]
     png = tmp_path / "eileen.png"
     cv2.imwrite(str(png), face)
     aligner = FaceAligner(border_px=10, min_face_px=20)
