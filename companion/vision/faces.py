@@ -28,7 +28,8 @@ with a calibrated unknown-rejection threshold.
   median of the others' (a stranger is about as far from every enrolled person; one person
   enrolled: the distance).
 * On ORL (``veg faces eval``, 10 splits, 20 people enrolled with 5 images, 10 strangers),
-  accuracy with rejection / false positives / closed-set accuracy:
+  accuracy with rejection / false positives / closed-set accuracy, all with the Haar scale
+  step 1.1 alone (coarse to fine, FaceAligner: HOG 97.1 % / 1.6 % / 99.6 % at seed 0):
   pixels 80.3 % / 3.9 % / 97.6 % with PCA on the 128 x 128 crop and the plain distance;
   with the 32 x 32 pixels, virtual samples, Fisher's subspace and the cohort score
   89.0 % / 2.9 % / 98.5 % (threshold at the full LOO quantile); the oracle threshold (chosen
